@@ -1,0 +1,144 @@
+"""Leap-frog time integration (Section 3.2 of the paper) and the adaptive time step.
+
+State between steps: positions x_t and mid-step velocities u_{t-1/2}.
+    u_{t+1/2} = u_{t-1/2} + dt a_t                      (kick)
+    x_{t+dt}  = x_t + dt u_{t+1/2}                      (drift)
+Velocities at integer times are interpolated. The conventional estimate is
+linear, u_t = (u_{t-1/2} + u_{t+1/2}) / 2; the Hermite correction (Eq. 2,
+Appendix B) replaces it in :mod:`solver.turbulence.hermite` where the scene asks.
+Before a_t is known (viscosity needs u_t), u_t is extrapolated from the previous
+step: u_t ~ u_{t-1/2} + (dt_prev / 2) a_{t-1}.
+"""
+
+import warp as wp
+
+from .model import SphParams
+
+# health flag slots (device int array, read once per frame)
+FLAG_NONFINITE = 0
+FLAG_OUTSIDE = 1
+FLAG_BAD_PARTICLE = 2
+FLAG_DT_COLLAPSE = 3
+FLAG_COUNT = 4
+
+
+@wp.kernel
+def extrapolate_velocity(
+    v_half: wp.array(dtype=wp.vec3),
+    accel_prev: wp.array(dtype=wp.vec3),
+    dt_prev: wp.array(dtype=float),
+    u: wp.array(dtype=wp.vec3),
+):
+    """u_t ~ u_{t-1/2} + (dt_prev/2) a_{t-1}: the velocity at the current time before a_t exists."""
+    i = wp.tid()
+    u[i] = v_half[i] + (0.5 * dt_prev[0]) * accel_prev[i]
+
+
+@wp.kernel
+def kick(
+    v_half: wp.array(dtype=wp.vec3),
+    accel: wp.array(dtype=wp.vec3),
+    dt: wp.array(dtype=float),
+    v_half_prev: wp.array(dtype=wp.vec3),
+):
+    """u_{t+1/2} = u_{t-1/2} + dt a_t; keeps u_{t-1/2} for the interpolation of u_t."""
+    i = wp.tid()
+    v = v_half[i]
+    v_half_prev[i] = v
+    v_half[i] = v + dt[0] * accel[i]
+
+
+@wp.kernel
+def drift(
+    x: wp.array(dtype=wp.vec3),
+    v_half: wp.array(dtype=wp.vec3),
+    accel: wp.array(dtype=wp.vec3),
+    accel_prev: wp.array(dtype=wp.vec3),
+    dt: wp.array(dtype=float),
+    p: SphParams,
+    max_speed: wp.array(dtype=float),
+    flags: wp.array(dtype=wp.int32),
+    sim_time: wp.array(dtype=wp.float64),
+    step_count: wp.array(dtype=wp.int64),
+):
+    """x_{t+dt} = x_t + dt u_{t+1/2}; wrap periodic axes; keep a_t as a_{t-1}; health checks."""
+    i = wp.tid()
+    h = dt[0]
+    v = v_half[i]
+    xn = x[i] + h * v
+    for a in range(3):
+        if p.periodic[a] > 0.0:
+            L = p.domain_size[a]
+            c = xn[a] - p.domain_lo[a]
+            c = c - L * wp.floor(c / L)
+            if c >= L:
+                c = c - L
+            xn[a] = p.domain_lo[a] + c
+    x[i] = xn
+    accel_prev[i] = accel[i]
+    s = wp.length(v)
+    if not wp.isfinite(s) or not wp.isfinite(xn[0] + xn[1] + xn[2]):
+        wp.atomic_add(flags, FLAG_NONFINITE, 1)
+        wp.atomic_max(flags, FLAG_BAD_PARTICLE, i)
+    else:
+        wp.atomic_max(max_speed, 0, s)
+        out = bool(False)
+        for a in range(3):
+            if p.periodic[a] == 0.0:
+                if xn[a] < p.domain_lo[a] - p.escape_margin or xn[a] > p.domain_hi[a] + p.escape_margin:
+                    out = True
+        if out:
+            wp.atomic_add(flags, FLAG_OUTSIDE, 1)
+            wp.atomic_max(flags, FLAG_BAD_PARTICLE, i)
+    if i == 0:
+        sim_time[0] = sim_time[0] + wp.float64(h)
+        step_count[0] = step_count[0] + wp.int64(1)
+
+
+@wp.struct
+class StepControl:
+    cfl: float
+    max_dt: float
+    min_dt: float
+    sound_speed: float  # 0 for incompressible solvers
+    viscosity: float  # largest kinematic viscosity [m^2/s]
+
+
+@wp.kernel
+def choose_time_step(
+    ctl: StepControl,
+    p: SphParams,
+    frame_end: wp.array(dtype=wp.float64),
+    sim_time: wp.array(dtype=wp.float64),
+    max_speed: wp.array(dtype=float),
+    max_accel: wp.array(dtype=float),
+    dt: wp.array(dtype=float),
+    dt_prev: wp.array(dtype=float),
+    flags: wp.array(dtype=wp.int32),
+):
+    """dt = min(CFL d/(c + v_max), 0.25 sqrt(d/a_max), 0.125 d^2/nu, max_dt), fitted to the frame end.
+
+    One thread; reads the maxima the previous step recorded and resets them.
+    The last steps of a frame are evened out so that no sliver step remains.
+    """
+    d = p.spacing
+    h = ctl.max_dt
+    vmax = max_speed[0]
+    if vmax + ctl.sound_speed > 0.0:
+        h = wp.min(h, ctl.cfl * d / (vmax + ctl.sound_speed))
+    amax = max_accel[0]
+    if amax > 0.0:
+        h = wp.min(h, 0.25 * wp.sqrt(d / amax))
+    if ctl.viscosity > 0.0:
+        h = wp.min(h, 0.125 * d * d / ctl.viscosity)
+    remaining = float(frame_end[0] - sim_time[0])
+    if h < ctl.min_dt and remaining > ctl.min_dt:
+        flags[FLAG_DT_COLLAPSE] = 1
+    if remaining <= h * 1.000001:
+        h = remaining
+    elif remaining < 2.0 * h:
+        h = 0.5 * remaining
+    dt_prev[0] = dt[0]
+    dt[0] = h
+    max_speed[0] = 0.0
+    max_accel[0] = 0.0

@@ -1,0 +1,62 @@
+"""Density summation over fluid and boundary neighbours (Akinci et al. 2012, Eq. 4 there)."""
+
+import warp as wp
+
+from .kernels import cubic_w
+from .model import SphParams
+from .neighbors import NeighborList, pair_vector
+
+
+@wp.func
+def density_at(
+    i: int,
+    xi: wp.vec3,
+    x: wp.array(dtype=wp.vec3),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+) -> float:
+    """rho_i = m sum_j W(x_i - x_j) + sum_b psi_b W(x_i - x_b), at (possibly predicted) positions."""
+    rho = float(0.0)
+    base = i * fluid.max_count
+    for k in range(fluid.count[i]):
+        j = fluid.index[base + k]
+        rho += p.mass * cubic_w(wp.length(pair_vector(xi, x[j], p)), p.support)
+    bbase = i * bnd.max_count
+    for k in range(bnd.count[i]):
+        b = bnd.index[bbase + k]
+        rho += bpsi[b] * cubic_w(wp.length(pair_vector(xi, bx[b], p)), p.support)
+    return rho
+
+
+@wp.kernel
+def compute_density(
+    x: wp.array(dtype=wp.vec3),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    rho: wp.array(dtype=float),
+):
+    i = wp.tid()
+    rho[i] = density_at(i, x[i], x, fluid, bx, bpsi, bnd, p)
+
+
+@wp.kernel
+def compute_boundary_psi(
+    bx: wp.array(dtype=wp.vec3),
+    bnd_self: NeighborList,
+    p: SphParams,
+    bpsi: wp.array(dtype=float),
+):
+    """Akinci et al. 2012: psi_b = rho0 / sum_k W(x_b - x_k) over boundary neighbours k (self included)."""
+    b = wp.tid()
+    s = float(0.0)
+    base = b * bnd_self.max_count
+    for k in range(bnd_self.count[b]):
+        j = bnd_self.index[base + k]
+        s += cubic_w(wp.length(pair_vector(bx[b], bx[j], p)), p.support)
+    bpsi[b] = p.rest_density / s

@@ -1,0 +1,98 @@
+"""Accelerations: pressure gradient, viscosity, gravity, and their boundary counterparts.
+
+Pressure (symmetric SPH gradient, Monaghan 2005):
+    a_i^p = -m sum_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij - sum_b psi_b (2 p_i/rho_i^2) grad W_ib
+The wall term mirrors the fluid particle's pressure into the wall (Akinci et al.
+2012 with pressure mirroring, as in SPlisHSPlasH).
+
+Viscosity (the SPH Laplacian of Monaghan 2005, for a physical kinematic nu):
+    a_i^v = 2(d+2) nu sum_j (m/rho_j) (u_ij . x_ij) / (|x_ij|^2 + 0.01 H^2) grad W_ij
+and, for wall friction nu_w, the same sum over boundary particles with u_b = 0
+and volume psi_b / rho0.
+"""
+
+import warp as wp
+
+from .kernels import cubic_grad_w
+from .model import SphParams
+from .neighbors import NeighborList, pair_vector
+
+
+@wp.kernel
+def compute_accelerations(
+    x: wp.array(dtype=wp.vec3),
+    u: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    pressure: wp.array(dtype=float),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    include_pressure: int,
+    accel: wp.array(dtype=wp.vec3),
+    max_accel: wp.array(dtype=float),
+):
+    """a_i = g + a_i^v (+ a_i^p when include_pressure); records max |a| for the time step."""
+    i = wp.tid()
+    xi = x[i]
+    ui = u[i]
+    rhoi = rho[i]
+    pi_term = float(0.0)
+    if include_pressure != 0:
+        pi_term = pressure[i] / (rhoi * rhoi)
+    eps = 0.01 * p.support * p.support
+    a = p.gravity
+    base = i * fluid.max_count
+    for k in range(fluid.count[i]):
+        j = fluid.index[base + k]
+        if j != i:
+            d = pair_vector(xi, x[j], p)
+            g = cubic_grad_w(d, p.support)
+            if include_pressure != 0:
+                rhoj = rho[j]
+                a -= p.mass * (pi_term + pressure[j] / (rhoj * rhoj)) * g
+            if p.viscosity_coeff > 0.0:
+                a += (p.viscosity_coeff * p.mass / rho[j] * wp.dot(ui - u[j], d) / (wp.dot(d, d) + eps)) * g
+    bbase = i * bnd.max_count
+    for k in range(bnd.count[i]):
+        b = bnd.index[bbase + k]
+        d = pair_vector(xi, bx[b], p)
+        g = cubic_grad_w(d, p.support)
+        if include_pressure != 0:
+            a -= bpsi[b] * (2.0 * pi_term) * g
+        if p.boundary_viscosity_coeff > 0.0:
+            a += (p.boundary_viscosity_coeff * bpsi[b] / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
+    accel[i] = a
+    wp.atomic_max(max_accel, 0, wp.length(a))
+
+
+@wp.kernel
+def pressure_accelerations(
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    pressure: wp.array(dtype=float),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    accel_p: wp.array(dtype=wp.vec3),
+):
+    """The pressure part of :func:`compute_accelerations` alone (PCISPH's inner loop)."""
+    i = wp.tid()
+    xi = x[i]
+    rhoi = rho[i]
+    pi_term = pressure[i] / (rhoi * rhoi)
+    a = wp.vec3(0.0)
+    base = i * fluid.max_count
+    for k in range(fluid.count[i]):
+        j = fluid.index[base + k]
+        if j != i:
+            rhoj = rho[j]
+            a -= p.mass * (pi_term + pressure[j] / (rhoj * rhoj)) * cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+    bbase = i * bnd.max_count
+    for k in range(bnd.count[i]):
+        b = bnd.index[bbase + k]
+        a -= bpsi[b] * (2.0 * pi_term) * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+    accel_p[i] = a

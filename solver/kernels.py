@@ -1,0 +1,84 @@
+"""SPH kernel functions as pure ``@wp.func`` (support radius passed in, never global).
+
+The cubic spline of Monaghan (2005) with compact support H (written ``h`` in the
+paper, Eq. 3: "a smoothing range of h"), normalised in three dimensions. The
+paper's low-pass filter kernel S_ij(h_e) (Eq. 10) lives here too.
+"""
+
+import math
+
+import numpy as np
+import warp as wp
+
+CUBIC_NORM_3D = 8.0 / math.pi  # W(0) = CUBIC_NORM_3D / H^3
+
+
+@wp.func
+def cubic_w(r: float, H: float) -> float:
+    """Cubic spline W(r, H), support H, 3D normalisation 8/(pi H^3)."""
+    q = r / H
+    k = 8.0 / (3.14159265358979 * H * H * H)
+    w = float(0.0)
+    if q <= 0.5:
+        w = k * (6.0 * q * q * q - 6.0 * q * q + 1.0)
+    elif q <= 1.0:
+        t = 1.0 - q
+        w = k * 2.0 * t * t * t
+    return w
+
+
+@wp.func
+def cubic_grad_w(d: wp.vec3, H: float) -> wp.vec3:
+    """Gradient of W with respect to x_i for d = x_i - x_j."""
+    r = wp.length(d)
+    q = r / H
+    g = wp.vec3(0.0)
+    if r > 1.0e-9 * H and q <= 1.0:
+        k = 48.0 / (3.14159265358979 * H * H * H)
+        dwdq = float(0.0)
+        if q <= 0.5:
+            dwdq = k * q * (3.0 * q - 2.0)
+        else:
+            t = 1.0 - q
+            dwdq = -k * t * t
+        g = d * (dwdq / (r * H))
+    return g
+
+
+@wp.func
+def filter_s(r: float, he: float) -> float:
+    """Low-pass filter weight S_ij(h_e) = (1 - (r/h_e)^2)^3 for r < h_e (Eq. 10)."""
+    s = float(0.0)
+    if r < he:
+        t = 1.0 - (r / he) * (r / he)
+        s = t * t * t
+    return s
+
+
+def cubic_w_np(r: np.ndarray, H: float) -> np.ndarray:
+    """Host (numpy, float64) twin of :func:`cubic_w`, for set-up and tests."""
+    q = np.asarray(r, dtype=np.float64) / H
+    k = 8.0 / (math.pi * H**3)
+    w = np.where(q <= 0.5, k * (6 * q**3 - 6 * q**2 + 1), k * 2 * np.clip(1 - q, 0, None) ** 3)
+    return np.where(q <= 1.0, w, 0.0)
+
+
+def cubic_grad_w_np(d: np.ndarray, H: float) -> np.ndarray:
+    """Host twin of :func:`cubic_grad_w` for d of shape (n, 3)."""
+    d = np.asarray(d, dtype=np.float64)
+    r = np.linalg.norm(d, axis=1)
+    q = r / H
+    k = 48.0 / (math.pi * H**3)
+    dwdq = np.where(q <= 0.5, k * q * (3 * q - 2), -k * np.clip(1 - q, 0, None) ** 2)
+    dwdq = np.where((q <= 1.0) & (r > 1e-9 * H), dwdq, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(r > 1e-9 * H, dwdq / (r * H), 0.0)
+    return d * scale[:, None]
+
+
+def lattice_offsets(spacing: float, H: float) -> np.ndarray:
+    """Offsets of a cubic lattice (spacing d) within distance H of the origin, origin included."""
+    n = int(math.ceil(H / spacing)) + 1
+    rng = np.arange(-n, n + 1) * spacing
+    g = np.stack(np.meshgrid(rng, rng, rng, indexing="ij"), axis=-1).reshape(-1, 3)
+    return g[np.linalg.norm(g, axis=1) < H]

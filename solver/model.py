@@ -1,0 +1,118 @@
+"""Per-run constants shared by every pass: the :class:`SphParams` device struct and its host twin.
+
+Everything here is fixed once the scene is built (spacing, support radius,
+particle mass, rest density, viscosity coefficients, domain and periodicity).
+Time-varying values live in :mod:`solver.state`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .kernels import cubic_grad_w_np, cubic_w_np, lattice_offsets
+from .scene import Scene
+
+VISCOSITY_DIM_FACTOR = 2.0 * (3 + 2)  # 2(d+2), d = 3: Monaghan's SPH Laplacian for a physical viscosity
+
+
+@wp.struct
+class SphParams:
+    """Constants every SPH pass reads (one kernel argument instead of ten)."""
+
+    support: float  # kernel support radius H [m]
+    spacing: float  # particle spacing d [m]
+    mass: float  # fluid particle mass m [kg]
+    rest_density: float  # rho0 [kg/m^3]
+    viscosity_coeff: float  # 2(d+2) nu [m^2/s]
+    boundary_viscosity_coeff: float  # 2(d+2) nu_wall [m^2/s]
+    gravity: wp.vec3  # [m/s^2]
+    domain_lo: wp.vec3  # [m]
+    domain_hi: wp.vec3  # [m]
+    domain_size: wp.vec3  # [m]
+    periodic: wp.vec3  # 1 on periodic axes, 0 elsewhere
+    escape_margin: float  # distance beyond a wall face counted as "left the domain" [m]
+
+
+@dataclass(frozen=True)
+class Model:
+    """Host view of the run's constants (float64), and the device struct built from them."""
+
+    spacing: float
+    support: float
+    rest_density: float
+    mass: float
+    lattice_density: float  # sum_j W_ij on the full rest lattice, per unit mass [1/m^3]
+    pcisph_delta_dt2: float  # PCISPH delta * dt^2 (Solenthaler & Pajarola 2009) [Pa s^2 m^3/kg]
+    viscosity: float
+    boundary_viscosity: float
+    gravity: tuple
+    domain_lo: tuple
+    domain_hi: tuple
+    periodic: tuple
+
+    @staticmethod
+    def from_scene(scene: Scene) -> "Model":
+        d = scene.particles.spacing
+        H = scene.particles.support_radius
+        rho0 = scene.fluid.rest_density
+        offsets = lattice_offsets(d, H)
+        wsum = float(cubic_w_np(np.linalg.norm(offsets, axis=1), H).sum())
+        mass = rho0 / wsum  # an interior lattice particle has exactly rho0
+        grads = cubic_grad_w_np(offsets, H)
+        sum_grad = grads.sum(axis=0)
+        sum_grad_sq = float((grads * grads).sum())
+        denom = 2.0 * (mass / rho0) ** 2 * (float(sum_grad @ sum_grad) + sum_grad_sq)
+        return Model(
+            spacing=d,
+            support=H,
+            rest_density=rho0,
+            mass=mass,
+            lattice_density=wsum,
+            pcisph_delta_dt2=1.0 / denom,
+            viscosity=scene.fluid.viscosity,
+            boundary_viscosity=scene.boundary.viscosity,
+            gravity=tuple(scene.gravity),
+            domain_lo=tuple(scene.domain.lo),
+            domain_hi=tuple(scene.domain.hi),
+            periodic=scene.domain.periodic_mask(),
+        )
+
+    def params(self) -> SphParams:
+        p = SphParams()
+        p.support = self.support
+        p.spacing = self.spacing
+        p.mass = self.mass
+        p.rest_density = self.rest_density
+        p.viscosity_coeff = VISCOSITY_DIM_FACTOR * self.viscosity
+        p.boundary_viscosity_coeff = VISCOSITY_DIM_FACTOR * self.boundary_viscosity
+        p.gravity = wp.vec3(*self.gravity)
+        p.domain_lo = wp.vec3(*self.domain_lo)
+        p.domain_hi = wp.vec3(*self.domain_hi)
+        p.domain_size = wp.vec3(*(h - l for h, l in zip(self.domain_hi, self.domain_lo)))
+        p.periodic = wp.vec3(*(1.0 if f else 0.0 for f in self.periodic))
+        p.escape_margin = 2.0 * self.support
+        return p
+
+    @property
+    def particle_volume(self) -> float:
+        return self.mass / self.rest_density
+
+
+def expected_max_speed(scene: Scene) -> float:
+    """A speed scale for WCSPH's sound speed: free fall from the highest fluid, or the initial speed [m/s]."""
+    g = math.sqrt(sum(c * c for c in scene.gravity))
+    up = [-c / g for c in scene.gravity] if g > 0 else [0.0, 1.0, 0.0]
+    lo = scene.domain.lo
+    height = 0.0
+    speed = 0.0
+    for blk in scene.fluid_blocks:
+        top = max(sum(u * (c - l) for u, c, l in zip(up, corner, lo)) for corner in (blk.lo, blk.hi))
+        height = max(height, top)
+        speed = max(speed, math.sqrt(sum(v * v for v in blk.velocity)))
+    if scene.initial_flow is not None:
+        speed = max(speed, abs(scene.initial_flow.amplitude))
+    return max(math.sqrt(2.0 * g * height), speed, 1e-3)

@@ -1,0 +1,139 @@
+"""Neighbour search: a Warp hash grid turned into fixed-capacity neighbour lists.
+
+Lists are built once per step and then read by every pass (density, forces,
+each PCISPH iteration, vorticity), so the hash-grid walk and its distance tests
+are paid once. Periodic axes are handled here: a particle within H of a
+periodic face also queries the grid at its image, and later passes recover the
+pair vector with :func:`pair_vector` (minimum image), so no pass needs to know
+about periodicity.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .model import SphParams
+
+
+@wp.struct
+class NeighborList:
+    """Neighbours of n query points: ``index[i * max_count + k]`` for k < ``count[i]``."""
+
+    count: wp.array(dtype=wp.int32)
+    index: wp.array(dtype=wp.int32)
+    max_count: wp.int32
+
+
+@wp.func
+def pair_vector(xi: wp.vec3, xj: wp.vec3, p: SphParams) -> wp.vec3:
+    """x_i - x_j under the minimum-image convention on periodic axes."""
+    d = xi - xj
+    if p.periodic[0] > 0.0:
+        d = wp.vec3(d[0] - p.domain_size[0] * wp.round(d[0] / p.domain_size[0]), d[1], d[2])
+    if p.periodic[1] > 0.0:
+        d = wp.vec3(d[0], d[1] - p.domain_size[1] * wp.round(d[1] / p.domain_size[1]), d[2])
+    if p.periodic[2] > 0.0:
+        d = wp.vec3(d[0], d[1], d[2] - p.domain_size[2] * wp.round(d[2] / p.domain_size[2]))
+    return d
+
+
+@wp.func
+def image_needed(s: int, axis: int, xi: wp.vec3, radius: float, p: SphParams) -> bool:
+    """Whether shift s in {-1, 0, 1} along ``axis`` can find neighbours of xi."""
+    ok = bool(True)
+    if s != 0:
+        ok = False
+        if p.periodic[axis] > 0.0:
+            if s < 0 and xi[axis] > p.domain_hi[axis] - radius:
+                ok = True
+            if s > 0 and xi[axis] < p.domain_lo[axis] + radius:
+                ok = True
+    return ok
+
+
+@wp.kernel
+def build_neighbor_list(
+    grid: wp.uint64,
+    source_x: wp.array(dtype=wp.vec3),
+    query_x: wp.array(dtype=wp.vec3),
+    radius: float,
+    p: SphParams,
+    use_images: int,
+    out: NeighborList,
+    overflow: wp.array(dtype=wp.int32),
+):
+    """Collect every source point within ``radius`` of each query point (periodic images included)."""
+    i = wp.tid()
+    xi = query_x[i]
+    r2 = radius * radius
+    n = int(0)
+    base = i * out.max_count
+    shifts = int(1)
+    if use_images != 0:
+        shifts = 27
+    for s in range(shifts):
+        sx = int(0)
+        sy = int(0)
+        sz = int(0)
+        if use_images != 0:
+            sx = s % 3 - 1
+            sy = (s / 3) % 3 - 1
+            sz = s / 9 - 1
+        if image_needed(sx, 0, xi, radius, p) and image_needed(sy, 1, xi, radius, p) and image_needed(sz, 2, xi, radius, p):
+            q = xi + wp.vec3(float(sx) * p.domain_size[0], float(sy) * p.domain_size[1], float(sz) * p.domain_size[2])
+            for j in wp.hash_grid_query(grid, q, radius):
+                d = q - source_x[j]
+                if wp.dot(d, d) < r2:
+                    if n < out.max_count:
+                        out.index[base + n] = j
+                    n += 1
+    if n > out.max_count:
+        wp.atomic_max(overflow, 0, n)
+        n = out.max_count
+    out.count[i] = n
+
+
+class NeighborSearch:
+    """A hash grid over ``source`` points and the neighbour list of ``query`` points.
+
+    Parameters
+    ----------
+    capacity : int
+        Largest number of query points (arrays are allocated once).
+    max_neighbors : int
+        List capacity per query point; a fuller neighbourhood sets ``overflow``.
+    radius : float
+        Search radius [m] (the kernel support H).
+    periodic : bool
+        Whether any axis is periodic (image queries are compiled in at run time).
+    """
+
+    def __init__(self, *, capacity: int, max_neighbors: int, radius: float, periodic: bool, device, grid_dim: int = 128):
+        self.radius = float(radius)
+        self.use_images = 1 if periodic else 0
+        self.device = device
+        self.grid = wp.HashGrid(grid_dim, grid_dim, grid_dim, device=device)
+        self.grid.reserve(max(capacity, 1))
+        self.lists = NeighborList()
+        self.lists.count = wp.zeros(max(capacity, 1), dtype=wp.int32, device=device)
+        self.lists.index = wp.zeros(max(capacity, 1) * max_neighbors, dtype=wp.int32, device=device)
+        self.lists.max_count = max_neighbors
+        self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
+
+    def build_grid(self, source_x: wp.array) -> None:
+        self.grid.build(source_x, self.radius)
+
+    def query(self, source_x: wp.array, query_x: wp.array, n_query: int, params: SphParams) -> None:
+        wp.launch(
+            build_neighbor_list,
+            dim=n_query,
+            inputs=[self.grid.id, source_x, query_x, self.radius, params, self.use_images, self.lists, self.overflow],
+            device=self.device,
+        )
+
+    def lists_numpy(self, n: int) -> list[np.ndarray]:
+        """Host copy of the lists (tests and diagnostics only)."""
+        count = self.lists.count.numpy()[:n]
+        index = self.lists.index.numpy().reshape(-1, self.lists.max_count)
+        return [np.sort(index[i, : count[i]]) for i in range(n)]

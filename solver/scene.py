@@ -1,0 +1,548 @@
+"""Scene files: TOML parsed into frozen, typed, documented dataclasses (SI units).
+
+A scene is data. :func:`load_scene` reads a TOML file, applies ``--set``
+overrides, refuses unknown keys, wrong types and impossible values (naming the
+key's path and what was expected) and returns a :class:`Scene`. Nothing is
+allocated and no kernel is compiled before a scene is valid.
+
+Every field's docstring (the ``doc`` metadata) gives its unit and range; the
+same text is what ``docs/scene_format.md`` documents.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, Optional, Union
+
+Vec3 = tuple[float, float, float]
+Axis = Literal["x", "y", "z"]
+AXES = ("x", "y", "z")
+
+
+class SceneError(ValueError):
+    """A scene is malformed; the message names the key path and the problem."""
+
+    def __init__(self, path: str, message: str):
+        self.path = path
+        self.detail = message
+        super().__init__(f"scene key '{path}': {message}" if path else message)
+
+
+def _doc(text: str) -> dict:
+    return {"doc": text}
+
+
+def _check(cond: bool, key: str, message: str) -> None:
+    if not cond:
+        raise SceneError(key, message)
+
+
+def _finite(value: float) -> bool:
+    return math.isfinite(value)
+
+
+# ----------------------------------------------------------------------------------------
+# Scene blocks
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Domain:
+    """The simulation box. Fluid lives inside; its walls are boundary particles."""
+
+    lo: Vec3 = field(metadata=_doc("lower corner [m]"))
+    hi: Vec3 = field(metadata=_doc("upper corner [m]; hi > lo on every axis"))
+    periodic: tuple[Axis, ...] = field(
+        default=(), metadata=_doc("axes that wrap around (no walls there), e.g. ['z'] for a thin 2D slab")
+    )
+    walls: bool = field(default=True, metadata=_doc("sample the box's non-periodic faces as walls"))
+    open_top: bool = field(default=False, metadata=_doc("leave out the +y wall (particles leaving are an error)"))
+
+    def __post_init__(self):
+        for a in range(3):
+            _check(self.hi[a] > self.lo[a], "hi", f"must exceed lo on axis {AXES[a]} ({self.hi[a]} <= {self.lo[a]})")
+        _check(len(set(self.periodic)) == len(self.periodic), "periodic", "lists an axis twice")
+
+    @property
+    def size(self) -> Vec3:
+        return tuple(h - l for h, l in zip(self.hi, self.lo))  # type: ignore[return-value]
+
+    def periodic_mask(self) -> tuple[bool, bool, bool]:
+        return tuple(ax in self.periodic for ax in AXES)  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class Particles:
+    """Resolution of the discretisation."""
+
+    spacing: float = field(metadata=_doc("initial particle spacing d [m], > 0"))
+    support_factor: float = field(
+        default=2.0, metadata=_doc("kernel support radius H = support_factor * spacing; 1.5..3")
+    )
+
+    def __post_init__(self):
+        _check(_finite(self.spacing) and self.spacing > 0, "spacing", f"must be a positive length in metres, got {self.spacing}")
+        _check(1.5 <= self.support_factor <= 3.0, "support_factor", f"must be in [1.5, 3], got {self.support_factor}")
+
+    @property
+    def support_radius(self) -> float:
+        return self.support_factor * self.spacing
+
+
+@dataclass(frozen=True)
+class Fluid:
+    """Material of the fluid."""
+
+    rest_density: float = field(default=1000.0, metadata=_doc("rest density rho0 [kg/m^3], > 0"))
+    viscosity: float = field(default=1.0e-6, metadata=_doc("kinematic viscosity nu [m^2/s], >= 0"))
+
+    def __post_init__(self):
+        _check(self.rest_density > 0 and _finite(self.rest_density), "rest_density", f"must be positive, got {self.rest_density}")
+        _check(self.viscosity >= 0 and _finite(self.viscosity), "viscosity", f"must be >= 0, got {self.viscosity}")
+
+
+@dataclass(frozen=True)
+class FluidBlock:
+    """A box filled with fluid particles on a regular lattice at the scene's spacing."""
+
+    lo: Vec3 = field(metadata=_doc("lower corner [m]"))
+    hi: Vec3 = field(metadata=_doc("upper corner [m]"))
+    velocity: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=_doc("initial velocity [m/s]"))
+
+    def __post_init__(self):
+        for a in range(3):
+            _check(self.hi[a] > self.lo[a], "hi", f"must exceed lo on axis {AXES[a]}")
+
+
+@dataclass(frozen=True)
+class InitialFlow:
+    """An analytic initial velocity field laid over the fluid blocks."""
+
+    kind: Literal["taylor_green_2d"] = field(metadata=_doc("'taylor_green_2d': u=-U cos(kx)sin(ky), v=U sin(kx)cos(ky)"))
+    amplitude: float = field(default=1.0, metadata=_doc("U [m/s]"))
+    wavelength: float = field(default=1.0, metadata=_doc("L [m], k = 2 pi / L"))
+
+    def __post_init__(self):
+        _check(self.wavelength > 0, "wavelength", "must be positive")
+
+
+@dataclass(frozen=True)
+class WCSPHSettings:
+    """Weakly compressible SPH (Becker & Teschner 2007): Tait equation of state."""
+
+    speed_of_sound: Optional[float] = field(
+        default=None,
+        metadata=_doc("c [m/s]; default 10x the largest expected speed (sqrt(2 g H) of the highest fluid, or the initial speed)"),
+    )
+    exponent: float = field(default=7.0, metadata=_doc("Tait exponent gamma, 1..7"))
+    background_pressure: float = field(default=0.0, metadata=_doc("pressure added everywhere [Pa], >= 0"))
+    clamp_negative_pressure: bool = field(default=True, metadata=_doc("p = max(p, 0): needed at free surfaces"))
+
+    def __post_init__(self):
+        if self.speed_of_sound is not None:
+            _check(self.speed_of_sound > 0, "speed_of_sound", f"must be positive, got {self.speed_of_sound}")
+        _check(1.0 <= self.exponent <= 7.0, "exponent", f"must be in [1, 7], got {self.exponent}")
+        _check(self.background_pressure >= 0, "background_pressure", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class PCISPHSettings:
+    """Predictive-corrective incompressible SPH (Solenthaler & Pajarola 2009)."""
+
+    max_density_error: float = field(
+        default=0.01, metadata=_doc("target mean compression (rho*-rho0)/rho0 over compressed particles; 1e-4..0.1")
+    )
+    min_iterations: int = field(default=3, metadata=_doc("iterations always run, >= 1"))
+    max_iterations: int = field(default=50, metadata=_doc("iteration cap, >= min_iterations"))
+
+    def __post_init__(self):
+        _check(1e-5 <= self.max_density_error <= 0.2, "max_density_error", f"must be in [1e-5, 0.2], got {self.max_density_error}")
+        _check(self.min_iterations >= 1, "min_iterations", "must be >= 1")
+        _check(self.max_iterations >= self.min_iterations, "max_iterations", "must be >= min_iterations")
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Pressure solver and time stepping."""
+
+    method: Literal["wcsph", "pcisph"] = field(default="wcsph", metadata=_doc("pressure solver by name"))
+    cfl: float = field(default=0.4, metadata=_doc("Courant number lambda in dt = lambda d / v; (0, 1]"))
+    max_dt: float = field(default=2.0e-3, metadata=_doc("largest time step [s]"))
+    min_dt: float = field(default=1.0e-7, metadata=_doc("a step below this stops the run as unstable [s]"))
+    wcsph: WCSPHSettings = field(default_factory=WCSPHSettings, metadata=_doc("WCSPH settings"))
+    pcisph: PCISPHSettings = field(default_factory=PCISPHSettings, metadata=_doc("PCISPH settings"))
+
+    def __post_init__(self):
+        _check(0 < self.cfl <= 1.0, "cfl", f"must be in (0, 1], got {self.cfl}")
+        _check(self.max_dt > 0, "max_dt", "must be positive")
+        _check(0 < self.min_dt <= self.max_dt, "min_dt", "must be positive and <= max_dt")
+
+
+@dataclass(frozen=True)
+class BoundarySettings:
+    """Akinci et al. (2012) boundary particles."""
+
+    viscosity: float = field(default=0.0, metadata=_doc("wall friction as a kinematic viscosity [m^2/s], >= 0 (0: free slip)"))
+
+    def __post_init__(self):
+        _check(self.viscosity >= 0, "viscosity", "must be >= 0")
+
+
+ShapeName = Literal["box", "sphere", "cylinder", "mesh"]
+_SHAPE_KEYS = {
+    "box": {"lo", "hi"},
+    "sphere": {"center", "radius"},
+    "cylinder": {"base", "axis", "radius", "height"},
+    "mesh": {"file"},
+}
+_SHAPE_OPTIONAL = {"box": set(), "sphere": set(), "cylinder": set(), "mesh": {"scale", "translate"}}
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A static solid sampled with boundary particles; written once as a surface beside the series."""
+
+    shape: ShapeName = field(metadata=_doc("'box' (lo, hi) | 'sphere' (center, radius) | 'cylinder' (base, axis, radius, height) | 'mesh' (file[, scale, translate])"))
+    name: str = field(default="", metadata=_doc("label for output files; default shape + index"))
+    lo: Optional[Vec3] = field(default=None, metadata=_doc("box lower corner [m]"))
+    hi: Optional[Vec3] = field(default=None, metadata=_doc("box upper corner [m]"))
+    center: Optional[Vec3] = field(default=None, metadata=_doc("sphere centre [m]"))
+    radius: Optional[float] = field(default=None, metadata=_doc("sphere or cylinder radius [m]"))
+    base: Optional[Vec3] = field(default=None, metadata=_doc("cylinder base centre [m]"))
+    axis: Optional[Axis] = field(default=None, metadata=_doc("cylinder axis 'x'|'y'|'z'"))
+    height: Optional[float] = field(default=None, metadata=_doc("cylinder length along its axis [m]"))
+    file: Optional[str] = field(default=None, metadata=_doc("closed OBJ/STL mesh, relative to the scene file"))
+    scale: float = field(default=1.0, metadata=_doc("mesh scale factor"))
+    translate: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=_doc("mesh translation [m]"))
+
+    def __post_init__(self):
+        given = {f.name for f in dataclasses.fields(self) if f.name in _ALL_SHAPE_KEYS and getattr(self, f.name) is not None}
+        need = _SHAPE_KEYS[self.shape]
+        missing = sorted(need - given)
+        _check(not missing, missing[0] if missing else "", f"a {self.shape} obstacle needs '{missing[0] if missing else ''}'")
+        extra = sorted(given - need)
+        _check(not extra, extra[0] if extra else "", f"does not apply to a {self.shape} obstacle (it takes {', '.join(sorted(need))})")
+        if self.radius is not None:
+            _check(self.radius > 0, "radius", f"must be positive, got {self.radius}")
+        if self.height is not None:
+            _check(self.height > 0, "height", f"must be positive, got {self.height}")
+        if self.shape == "box":
+            for a in range(3):
+                _check(self.hi[a] > self.lo[a], "hi", f"must exceed lo on axis {AXES[a]}")
+        _check(self.scale > 0, "scale", "must be positive")
+
+
+_ALL_SHAPE_KEYS = {"lo", "hi", "center", "radius", "base", "axis", "height", "file"}
+
+OUTPUT_FIELDS = ("velocity", "speed", "density", "pressure", "id")
+
+
+@dataclass(frozen=True)
+class OutputSettings:
+    """What is written and how often."""
+
+    frames: int = field(default=100, metadata=_doc("number of output frames after the initial one, >= 0"))
+    frame_rate: float = field(default=50.0, metadata=_doc("output frames per simulated second [1/s]"))
+    directory: str = field(default="", metadata=_doc("run folder; default runs/<scene name>; --out overrides"))
+    compressor: Literal["lz4", "zlib", "none"] = field(default="lz4", metadata=_doc("VTK XML compressor"))
+    fields: tuple[str, ...] = field(default=(), metadata=_doc("point fields to write; empty: every field the scene computes"))
+
+    def __post_init__(self):
+        _check(self.frames >= 0, "frames", f"must be >= 0, got {self.frames}")
+        _check(self.frame_rate > 0 and _finite(self.frame_rate), "frame_rate", f"must be positive, got {self.frame_rate}")
+
+    @property
+    def frame_dt(self) -> float:
+        return 1.0 / self.frame_rate
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A whole simulation setup. See ``docs/scene_format.md``."""
+
+    name: str = field(metadata=_doc("scene name, used for the run folder and series name"))
+    domain: Domain = field(metadata=_doc("simulation box"))
+    particles: Particles = field(metadata=_doc("resolution"))
+    description: str = field(default="", metadata=_doc("free text"))
+    fluid: Fluid = field(default_factory=Fluid, metadata=_doc("fluid material"))
+    fluid_blocks: tuple[FluidBlock, ...] = field(default=(), metadata=_doc("boxes of fluid ([[fluid_blocks]])"))
+    initial_flow: Optional[InitialFlow] = field(default=None, metadata=_doc("analytic initial velocity"))
+    gravity: Vec3 = field(default=(0.0, -9.81, 0.0), metadata=_doc("gravitational acceleration [m/s^2] (y is up)"))
+    solver: SolverSettings = field(default_factory=SolverSettings, metadata=_doc("pressure solver and time step"))
+    boundary: BoundarySettings = field(default_factory=BoundarySettings, metadata=_doc("wall treatment"))
+    obstacles: tuple[Obstacle, ...] = field(default=(), metadata=_doc("static solids ([[obstacles]])"))
+    output: OutputSettings = field(default_factory=OutputSettings, metadata=_doc("output"))
+    source_dir: str = field(default=".", metadata={"doc": "folder of the scene file (set by the loader)", "internal": True})
+
+    def __post_init__(self):
+        _check(bool(self.name.strip()), "name", "must not be empty")
+        _check(all(c.isalnum() or c in "-_." for c in self.name), "name", f"may hold letters, digits, '-', '_', '.' only, got {self.name!r}")
+        _check(len(self.fluid_blocks) > 0, "fluid_blocks", "the scene has no fluid: add at least one [[fluid_blocks]]")
+        lo, hi = self.domain.lo, self.domain.hi
+        d = self.particles.spacing
+        for i, blk in enumerate(self.fluid_blocks):
+            for a in range(3):
+                _check(
+                    blk.lo[a] >= lo[a] - 1e-9 and blk.hi[a] <= hi[a] + 1e-9,
+                    f"fluid_blocks.{i}",
+                    f"fluid block [{_fmt(blk.lo)}, {_fmt(blk.hi)}] lies outside the domain [{_fmt(lo)}, {_fmt(hi)}] on axis {AXES[a]}",
+                )
+                _check(blk.hi[a] - blk.lo[a] >= d * 0.999, f"fluid_blocks.{i}.hi", f"block is thinner than one particle spacing on axis {AXES[a]}")
+        H = self.particles.support_radius
+        for ax in self.domain.periodic:
+            a = AXES.index(ax)
+            L = hi[a] - lo[a]
+            _check(L > 2.0 * H, "domain.periodic", f"periodic axis {ax} is {L} m long; it must exceed twice the kernel support ({2 * H} m)")
+            n = L / d
+            _check(abs(n - round(n)) < 1e-6 * max(1.0, n), "domain.periodic", f"periodic axis {ax} length {L} m must be a whole number of spacings ({d} m)")
+        for i, f in enumerate(self.output.fields):
+            _check(f in OUTPUT_FIELDS, f"output.fields.{i}", f"unknown field {f!r}; known: {', '.join(OUTPUT_FIELDS)}")
+        for i, ob in enumerate(self.obstacles):
+            if ob.shape == "mesh":
+                path = Path(self.source_dir) / ob.file
+                _check(path.is_file(), f"obstacles.{i}.file", f"mesh file not found: {path}")
+
+    @property
+    def run_directory(self) -> str:
+        return self.output.directory or f"runs/{self.name}"
+
+    def obstacle_path(self, ob: Obstacle) -> Path:
+        return Path(self.source_dir) / (ob.file or "")
+
+
+def _fmt(v) -> str:
+    return "(" + ", ".join(f"{x:g}" for x in v) + ")"
+
+
+# ----------------------------------------------------------------------------------------
+# Generic typed parsing
+# ----------------------------------------------------------------------------------------
+
+
+def _type_name(tp) -> str:
+    origin = typing.get_origin(tp)
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of ({_type_name(args[0])})"
+        return f"a list of {len(args)} numbers"
+    if origin is Union:
+        return " or ".join(_type_name(a) for a in typing.get_args(tp) if a is not type(None))
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    return str(tp)
+
+
+def _describe(value) -> str:
+    if isinstance(value, bool):
+        return f"boolean {str(value).lower()}"
+    if isinstance(value, str):
+        return f"string {value!r}"
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return f"{type(value).__name__} {value!r}"
+
+
+def _convert(tp, value, path: str):
+    origin = typing.get_origin(tp)
+    if origin is Union:
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _convert(args[0], value, path)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(path, f"expected a number, got {_describe(value)}")
+        if not math.isfinite(value):
+            raise SceneError(path, f"expected a finite number, got {value}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise SceneError(path, f"expected an integer, got {_describe(value)}")
+        return int(value)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise SceneError(path, f"expected true or false, got {_describe(value)}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise SceneError(path, f"expected a string, got {_describe(value)}")
+        return value
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            raise SceneError(path, f"expected {_type_name(tp)}, got {_describe(value)}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise SceneError(path, f"expected {_type_name(tp)}, got {_describe(value)}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{path}.{i}") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise SceneError(path, f"expected {_type_name(tp)}, got {_describe(value)}")
+        return tuple(_convert(a, v, f"{path}.{i}") for i, (a, v) in enumerate(zip(args, value)))
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, path)
+    raise TypeError(f"unsupported scene type {tp}")
+
+
+def _build(cls, data, path: str, extra: Optional[dict] = None):
+    if not isinstance(data, dict):
+        raise SceneError(path, f"expected a table, got {_describe(data)}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        key = f"{path}.{unknown[0]}" if path else unknown[0]
+        raise SceneError(key, f"unknown key; {('the table ' + repr(path)) if path else 'a scene'} takes: {', '.join(fields)}")
+    kwargs = dict(extra or {})
+    for name, f in fields.items():
+        sub = f"{path}.{name}" if path else name
+        if name in data:
+            kwargs[name] = _convert(hints[name], data[name], sub)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise SceneError(sub, f"missing; expected {_type_name(hints[name])} ({f.metadata.get('doc', '')})")
+    try:
+        return cls(**kwargs)
+    except SceneError as err:
+        key = f"{path}.{err.path}" if path and err.path else (path or err.path)
+        raise SceneError(key, err.detail) from None
+
+
+def parse_override(text: str) -> tuple[list[str], object]:
+    """Parse ``key.path=value`` (value in TOML syntax; bare words become strings)."""
+    if "=" not in text:
+        raise SceneError("", f"--set expects key.path=value, got {text!r}")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise SceneError("", f"--set expects key.path=value, got {text!r}")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.split("."), value
+
+
+def apply_override(data: dict, keys: list[str], value) -> None:
+    """Set ``data[k0][k1]... = value`` creating tables as needed; integer parts index lists."""
+    node = data
+    for i, k in enumerate(keys[:-1]):
+        if isinstance(node, list):
+            idx = _index(node, k, keys[: i + 1])
+            node = node[idx]
+            continue
+        if k not in node:
+            node[k] = {}
+        node = node[k]
+        if not isinstance(node, (dict, list)):
+            raise SceneError(".".join(keys[: i + 1]), "is a value, not a table")
+    last = keys[-1]
+    if isinstance(node, list):
+        node[_index(node, last, keys)] = value
+    else:
+        node[last] = value
+
+
+def _index(node: list, k: str, keys: list[str]) -> int:
+    try:
+        idx = int(k)
+    except ValueError:
+        raise SceneError(".".join(keys), "indexes a list: use a number") from None
+    if not 0 <= idx < len(node):
+        raise SceneError(".".join(keys), f"index out of range (the list has {len(node)} entries)")
+    return idx
+
+
+def scene_from_dict(data: dict, *, source_dir: str = ".") -> Scene:
+    """Build and validate a :class:`Scene` from a plain dict (parsed TOML)."""
+    return _build(Scene, data, "", extra={"source_dir": source_dir})
+
+
+def load_scene(path: Union[str, Path], overrides: typing.Sequence[str] = ()) -> Scene:
+    """Read a scene file, apply ``key.path=value`` overrides, and validate it.
+
+    Raises
+    ------
+    SceneError
+        For a missing or malformed file, an unknown key, a wrong type or an
+        impossible value; the message is one line naming the key.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError("", f"scene file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as err:
+        raise SceneError("", f"{path} is not valid TOML: {err}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise SceneError("", f"cannot read scene file {path}: {err}") from None
+    for text in overrides:
+        keys, value = parse_override(text)
+        apply_override(data, keys, value)
+    return scene_from_dict(data, source_dir=str(path.parent.resolve()))
+
+
+def scene_to_dict(obj) -> dict:
+    """A scene back as plain data (for field data, checkpoints and docs)."""
+    out = {}
+    for f in dataclasses.fields(obj):
+        if f.metadata.get("internal"):
+            continue
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            value = scene_to_dict(value)
+        elif isinstance(value, tuple) and value and dataclasses.is_dataclass(value[0]):
+            value = [scene_to_dict(v) for v in value]
+        elif isinstance(value, tuple):
+            value = list(value)
+        if value is not None:
+            out[f.name] = value
+    return out
+
+
+def document_dataclass(cls, prefix: str = "") -> list[tuple[str, str, str, str]]:
+    """(key path, type, default, doc) rows for every field, for docs generation."""
+    rows = []
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if f.metadata.get("internal"):
+            continue
+        tp = hints[f.name]
+        key = f"{prefix}{f.name}"
+        inner = tp
+        if typing.get_origin(tp) is tuple and typing.get_args(tp)[-1] is Ellipsis:
+            inner = typing.get_args(tp)[0]
+            key_sub = f"{key}[]."
+        else:
+            key_sub = f"{key}."
+        if typing.get_origin(inner) is Union:
+            inner = [a for a in typing.get_args(inner) if a is not type(None)][0]
+        if f.default is not dataclasses.MISSING:
+            default = repr(f.default)
+        elif f.default_factory is not dataclasses.MISSING:
+            default = "(table)" if dataclasses.is_dataclass(inner) else repr(f.default_factory())
+        else:
+            default = "required"
+        rows.append((key, _type_name(tp), default, f.metadata.get("doc", "")))
+        if dataclasses.is_dataclass(inner):
+            rows.extend(document_dataclass(inner, key_sub))
+    return rows

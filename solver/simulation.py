@@ -1,0 +1,413 @@
+"""A simulation built from a scene: the list of passes of one step, and frames out.
+
+``Simulation(scene).step()`` runs one time step as the paper's Figure 1 (see
+``docs/architecture.md``); ``advance_frame()`` steps to the next output time;
+``frame()`` hands the current state out as a host :class:`~solver.frame.Frame`.
+The step is assembled once from the scene (a list of named passes): a term
+the scene does not use is not in the list, so it costs no launch and no memory.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+import warp as wp
+
+from . import geometry
+from .advection import (
+    FLAG_BAD_PARTICLE,
+    FLAG_DT_COLLAPSE,
+    FLAG_NONFINITE,
+    FLAG_OUTSIDE,
+    StepControl,
+    choose_time_step,
+    drift,
+    extrapolate_velocity,
+    kick,
+)
+from .density import compute_boundary_psi, compute_density
+from .forces import compute_accelerations, pressure_accelerations
+from .frame import Frame
+from .model import Model, expected_max_speed
+from .neighbors import NeighborSearch
+from .pressure.pcisph import add_arrays, correct_pressure, predict_positions
+from .pressure.wcsph import tait_params, tait_pressure
+from .scene import Scene
+from .state import State
+
+wp.config.quiet = True
+
+
+class SimulationError(RuntimeError):
+    """A run cannot go on; the message is one line saying what, where, when and what to change."""
+
+
+def default_device() -> str:
+    """'cuda' when Warp sees a CUDA device, else 'cpu'."""
+    wp.init()
+    return "cuda" if wp.is_cuda_available() else "cpu"
+
+
+@dataclass
+class StepStats:
+    """Counters since the last frame (host side)."""
+
+    steps: int = 0
+    pressure_iterations: int = 0
+    max_density_error: float = 0.0
+    wall_seconds: float = 0.0
+    pass_seconds: dict = field(default_factory=dict)
+
+
+class Simulation:
+    """One SPH run on one device.
+
+    Parameters
+    ----------
+    scene : Scene
+        A validated scene.
+    device : str, optional
+        'cpu' or 'cuda' (or 'cuda:N'); default: CUDA when present.
+    profile : bool
+        Synchronise after every pass and accumulate per-pass wall time in
+        ``stats.pass_seconds`` (for benchmarks; slows the step).
+    """
+
+    def __init__(self, scene: Scene, *, device: Optional[str] = None, profile: bool = False):
+        wp.init()
+        self.scene = scene
+        self.device = wp.get_device(device or default_device())
+        self.profile = profile
+        self.model = Model.from_scene(scene)
+        self.params = self.model.params()
+        self.stats = StepStats()
+        self.frame_index = 0
+
+        fluid_x, fluid_v = self._initial_fluid()
+        self.boundary_x = self._boundary_particles()
+        self.removed_overlaps = 0
+        n = len(fluid_x)
+        self.state = State(n, self.device)
+        self.state.load(fluid_x, fluid_v, np.arange(n, dtype=np.int32))
+
+        d = self.model.spacing
+        sf3 = (scene.particles.support_factor / 2.0) ** 3
+        periodic = any(self.model.periodic)
+        self.fluid_nb = NeighborSearch(capacity=n, max_neighbors=int(96 * sf3), radius=self.model.support, periodic=periodic, device=self.device)
+        self.has_boundary = len(self.boundary_x) > 0
+        nb = max(len(self.boundary_x), 1)
+        self.bx = wp.array(self.boundary_x.astype(np.float32) if self.has_boundary else np.zeros((1, 3), np.float32), dtype=wp.vec3, device=self.device)
+        self.bpsi = wp.zeros(nb, dtype=float, device=self.device)
+        self.bnd_nb = NeighborSearch(capacity=n, max_neighbors=int(96 * sf3), radius=self.model.support, periodic=periodic, device=self.device)
+        if self.has_boundary:
+            self._init_boundary_psi(periodic)
+        else:
+            self.bnd_nb.lists.count.zero_()
+
+        solver = scene.solver
+        self.method = solver.method
+        sound = 0.0
+        if self.method == "wcsph":
+            ws = solver.wcsph
+            sound = ws.speed_of_sound or 10.0 * expected_max_speed(scene)
+            self.tait = tait_params(
+                rest_density=self.model.rest_density,
+                speed_of_sound=sound,
+                exponent=ws.exponent,
+                background_pressure=ws.background_pressure,
+                clamp_negative=ws.clamp_negative_pressure,
+            )
+        else:
+            self.x_pred = wp.zeros(n, dtype=wp.vec3, device=self.device)
+            self.rho_pred = wp.zeros(n, dtype=float, device=self.device)
+            self.accel_np = wp.zeros(n, dtype=wp.vec3, device=self.device)
+            self.accel_p = wp.zeros(n, dtype=wp.vec3, device=self.device)
+            self.error_stats = wp.zeros(2, dtype=float, device=self.device)
+        self.sound_speed = sound
+        self.control = StepControl()
+        self.control.cfl = solver.cfl
+        self.control.max_dt = solver.max_dt
+        self.control.min_dt = solver.min_dt
+        self.control.sound_speed = sound
+        self.control.viscosity = max(self.model.viscosity, self.model.boundary_viscosity)
+        self.passes: list[tuple[str, Callable[[], None]]] = self._build_passes()
+        # density and pressure of the initial state, so frame 0 carries real fields
+        self._neighbors()
+        self._density()
+        if self.method == "wcsph":
+            self._equation_of_state()
+
+    # ------------------------------------------------------------------ set-up
+
+    def _initial_fluid(self) -> tuple[np.ndarray, np.ndarray]:
+        scene, d = self.scene, self.scene.particles.spacing
+        xs, vs = [], []
+        for blk in scene.fluid_blocks:
+            pts = geometry.fill_box(blk.lo, blk.hi, d)
+            xs.append(pts)
+            vs.append(np.tile(np.asarray(blk.velocity, dtype=np.float64), (len(pts), 1)))
+        x = np.concatenate(xs) if xs else np.zeros((0, 3))
+        v = np.concatenate(vs) if vs else np.zeros((0, 3))
+        if len(x):
+            # overlapping blocks: keep one particle per lattice site
+            key = np.round((x - np.asarray(scene.domain.lo)) / d * 2.0).astype(np.int64)
+            _, keep = np.unique(key, axis=0, return_index=True)
+            keep.sort()
+            x, v = x[keep], v[keep]
+        inside = np.ones(len(x), dtype=bool)
+        for shape in self._obstacle_shapes():
+            inside &= ~shape.contains(x, margin=0.5 * d)
+        self.removed_in_obstacles = int((~inside).sum())
+        x, v = x[inside], v[inside]
+        if scene.initial_flow is not None and scene.initial_flow.kind == "taylor_green_2d":
+            f = scene.initial_flow
+            k = 2.0 * math.pi / f.wavelength
+            lo = np.asarray(scene.domain.lo)
+            px, py = (x[:, 0] - lo[0]) * k, (x[:, 1] - lo[1]) * k
+            v = v.copy()
+            v[:, 0] += -f.amplitude * np.cos(px) * np.sin(py)
+            v[:, 1] += f.amplitude * np.sin(px) * np.cos(py)
+        if len(x) == 0:
+            raise SimulationError("the scene has no fluid particles left (all fluid blocks lie inside obstacles)")
+        return x, v
+
+    def _obstacle_shapes(self) -> list:
+        if not hasattr(self, "_shapes"):
+            shapes = []
+            for ob in self.scene.obstacles:
+                if ob.shape == "box":
+                    shapes.append(geometry.Box(ob.lo, ob.hi))
+                elif ob.shape == "sphere":
+                    shapes.append(geometry.Sphere(ob.center, ob.radius))
+                elif ob.shape == "cylinder":
+                    shapes.append(geometry.Cylinder(ob.base, ob.axis, ob.radius, ob.height))
+                else:
+                    shapes.append(geometry.TriangleMesh.from_file(self.scene.obstacle_path(ob), scale=ob.scale, translate=ob.translate))
+            self._shapes = shapes
+        return self._shapes
+
+    def obstacle_meshes(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """(name, points, triangles) surfaces of the obstacles, for output beside the series."""
+        out = []
+        for i, (ob, shape) in enumerate(zip(self.scene.obstacles, self._obstacle_shapes())):
+            pts, tris = shape.surface_mesh(self.scene.particles.spacing)
+            out.append((ob.name or f"obstacle_{i}_{ob.shape}", np.asarray(pts), np.asarray(tris)))
+        return out
+
+    def _boundary_particles(self) -> np.ndarray:
+        scene, d = self.scene, self.scene.particles.spacing
+        parts = []
+        if scene.domain.walls:
+            periodic = scene.domain.periodic_mask()
+            # wall layer half a spacing outside each non-periodic face: fluid-wall distance = d
+            lo = tuple(l if per else l - 0.5 * d for l, per in zip(scene.domain.lo, periodic))
+            hi = tuple(h if per else h + 0.5 * d for h, per in zip(scene.domain.hi, periodic))
+            walls = geometry.DomainWalls(lo, hi, open_top=scene.domain.open_top, periodic=periodic)
+            parts.append(walls.sample_surface(d))
+        for shape in self._obstacle_shapes():
+            parts.append(shape.sample_surface(d))
+        parts = [p for p in parts if len(p)]
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+    def _init_boundary_psi(self, periodic: bool) -> None:
+        nb = len(self.boundary_x)
+        sf3 = (self.scene.particles.support_factor / 2.0) ** 3
+        self.bnd_nb.build_grid(self.bx)
+        self_search = NeighborSearch(capacity=nb, max_neighbors=int(128 * sf3), radius=self.model.support, periodic=periodic, device=self.device)
+        self_search.grid = self.bnd_nb.grid
+        self_search.query(self.bx, self.bx, nb, self.params)
+        wp.launch(compute_boundary_psi, dim=nb, inputs=[self.bx, self_search.lists, self.params, self.bpsi], device=self.device)
+        if int(self_search.overflow.numpy()[0]) > 0:
+            raise SimulationError("boundary particles are sampled too densely (neighbour list overflow); check obstacle sizes against the spacing")
+
+    # ------------------------------------------------------------------ the step
+
+    def _build_passes(self) -> list[tuple[str, Callable[[], None]]]:
+        passes = [("time step", self._time_step), ("neighbors", self._neighbors), ("density", self._density)]
+        if self.method == "wcsph":
+            passes += [("pressure (Tait)", self._equation_of_state), ("velocity at t", self._extrapolate), ("forces", self._forces_wcsph)]
+        else:
+            passes += [("velocity at t", self._extrapolate), ("non-pressure forces", self._forces_nonpressure), ("pressure (PCISPH)", self._pcisph_solve)]
+        passes += [("kick", self._kick), ("drift", self._drift)]
+        return passes
+
+    def _launch(self, kernel, dim, inputs):
+        wp.launch(kernel, dim=dim, inputs=inputs, device=self.device)
+
+    def _time_step(self):
+        s = self.state
+        self._launch(choose_time_step, 1, [self.control, self.params, s.frame_end, s.sim_time, s.max_speed, s.max_accel, s.dt, s.dt_prev, s.flags])
+
+    def _neighbors(self):
+        s, n = self.state, self.state.count
+        xs = s.x[:n]
+        self.fluid_nb.build_grid(xs)
+        self.fluid_nb.query(s.x, s.x, n, self.params)
+        if self.has_boundary:
+            self.bnd_nb.query(self.bx, s.x, n, self.params)
+
+    def _density(self):
+        s = self.state
+        self._launch(compute_density, s.count, [s.x, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, s.rho])
+
+    def _equation_of_state(self):
+        s = self.state
+        self._launch(tait_pressure, s.count, [s.rho, self.tait, s.pressure])
+
+    def _extrapolate(self):
+        s = self.state
+        self._launch(extrapolate_velocity, s.count, [s.v_half, s.accel_prev, s.dt_prev, s.u])
+
+    def _forces_wcsph(self):
+        s = self.state
+        self._launch(
+            compute_accelerations,
+            s.count,
+            [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, 1, s.accel, s.max_accel],
+        )
+
+    def _forces_nonpressure(self):
+        s = self.state
+        self._launch(
+            compute_accelerations,
+            s.count,
+            [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, 0, self.accel_np, s.max_accel],
+        )
+
+    def _pcisph_solve(self):
+        s, n = self.state, self.state.count
+        cfg = self.scene.solver.pcisph
+        clamp = 1
+        s.pressure.zero_()
+        self.accel_p.zero_()
+        iterations = 0
+        mean_err = max_err = 0.0
+        for it in range(cfg.max_iterations):
+            self.error_stats.zero_()
+            self._launch(predict_positions, n, [s.x, s.v_half, self.accel_np, self.accel_p, s.dt, self.x_pred])
+            self._launch(
+                correct_pressure,
+                n,
+                [self.x_pred, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure, self.error_stats],
+            )
+            self._launch(pressure_accelerations, n, [s.x, self.rho_pred, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.accel_p])
+            iterations = it + 1
+            if iterations >= cfg.min_iterations:
+                es = self.error_stats.numpy()
+                mean_err, max_err = float(es[0]) / n, float(es[1])
+                if mean_err < cfg.max_density_error:
+                    break
+        self._launch(add_arrays, n, [self.accel_np, self.accel_p, s.accel])
+        self.stats.pressure_iterations += iterations
+        self.stats.max_density_error = max(self.stats.max_density_error, mean_err)
+        self.last_pcisph = (iterations, mean_err, max_err)
+
+    def _kick(self):
+        s = self.state
+        self._launch(kick, s.count, [s.v_half, s.accel, s.dt, s.v_half_prev])
+
+    def _drift(self):
+        s = self.state
+        self._launch(drift, s.count, [s.x, s.v_half, s.accel, s.accel_prev, s.dt, self.params, s.max_speed, s.flags, s.sim_time, s.step_count])
+
+    def step(self) -> None:
+        """One time step: every pass of :attr:`passes` in order (no host synchronisation except PCISPH's convergence test)."""
+        if self.profile:
+            for name, run in self.passes:
+                t0 = time.perf_counter()
+                run()
+                wp.synchronize_device(self.device)
+                self.stats.pass_seconds[name] = self.stats.pass_seconds.get(name, 0.0) + time.perf_counter() - t0
+        else:
+            for _, run in self.passes:
+                run()
+        self.stats.steps += 1
+
+    # ------------------------------------------------------------------ frames
+
+    @property
+    def time(self) -> float:
+        return float(self.state.sim_time.numpy()[0])
+
+    @property
+    def particle_count(self) -> int:
+        return self.state.count
+
+    def advance_frame(self) -> None:
+        """Step until the next output time (frame_index + 1) / frame_rate, then check the run's health."""
+        t0 = time.perf_counter()
+        target = (self.frame_index + 1) * self.scene.output.frame_dt
+        self.state.frame_end.assign(np.array([target], dtype=np.float64))
+        guard = 0
+        while self.time < target - 1e-12 * max(1.0, target):
+            self.step()
+            guard += 1
+            if guard % 64 == 0:
+                self._check_health()
+        self.frame_index += 1
+        self.stats.wall_seconds += time.perf_counter() - t0
+        self._check_health()
+
+    def _check_health(self) -> None:
+        flags = self.state.flags.numpy()
+        if flags[FLAG_NONFINITE] or flags[FLAG_OUTSIDE] or flags[FLAG_DT_COLLAPSE] or self.fluid_nb.overflow.numpy()[0] or self.bnd_nb.overflow.numpy()[0]:
+            raise SimulationError(self._describe_failure(flags))
+
+    def _describe_failure(self, flags) -> str:
+        t = self.time
+        step = int(self.state.step_count.numpy()[0])
+        where = ""
+        bad = int(flags[FLAG_BAD_PARTICLE])
+        if 0 <= bad < self.state.count:
+            xb = self.state.x.numpy()[bad]
+            where = f" (particle {int(self.state.ids.numpy()[bad])} at ({xb[0]:.4g}, {xb[1]:.4g}, {xb[2]:.4g}) m)"
+        when = f"at step {step}, t = {t:.5g} s"
+        if flags[FLAG_NONFINITE]:
+            what = f"{int(flags[FLAG_NONFINITE])} particles got non-finite positions or velocities{where}"
+        elif flags[FLAG_OUTSIDE]:
+            what = f"{int(flags[FLAG_OUTSIDE])} particles left the domain through a wall{where}"
+        elif flags[FLAG_DT_COLLAPSE]:
+            what = f"the time step fell below solver.min_dt = {self.scene.solver.min_dt:g} s (speeds or accelerations exploded)"
+        else:
+            what = "particles clumped beyond the neighbour-list capacity"
+        return f"simulation unstable: {what} {when}; try a smaller solver.cfl (now {self.scene.solver.cfl:g}) or a smaller time step"
+
+    def frame(self) -> Frame:
+        """The current state as host arrays (velocity at the frame time, u_t ~ u_{t-1/2} + dt/2 a_{t-1})."""
+        s, n = self.state, self.state.count
+        self._launch(extrapolate_velocity, n, [s.v_half, s.accel_prev, s.dt, s.u])
+        x = s.x.numpy()[:n].copy()
+        u = s.u.numpy()[:n].copy()
+        rho = s.rho.numpy()[:n].copy()
+        pressure = s.pressure.numpy()[:n].copy()
+        ids = s.ids.numpy()[:n].copy()
+        if not (np.isfinite(x).all() and np.isfinite(u).all()):
+            raise SimulationError(self._describe_failure(np.array([1, 0, -1, 0])))
+        point_data = {
+            "velocity": u,
+            "speed": np.linalg.norm(u, axis=1).astype(np.float32),
+            "density": rho,
+            "pressure": pressure,
+            "id": ids,
+        }
+        wanted = self.scene.output.fields
+        if wanted:
+            point_data = {k: v for k, v in point_data.items() if k in wanted}
+        step = int(s.step_count.numpy()[0])
+        field_data = {
+            "scene": self.scene.name,
+            "solver": self.method,
+            "spacing": self.model.spacing,
+            "support_radius": self.model.support,
+            "particle_mass": self.model.mass,
+            "dt": float(s.dt.numpy()[0]),
+        }
+        return Frame(index=self.frame_index, time=self.time, step=step, positions=x, point_data=point_data, field_data=field_data)
+
+    def reset_stats(self) -> StepStats:
+        old, self.stats = self.stats, StepStats()
+        return old
