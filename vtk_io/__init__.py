@@ -1,0 +1,20 @@
+"""VTK output of turbsph: per-frame ``.vtu`` files, a ``.pvd`` index, obstacles, reading back.
+
+This package never imports ``solver`` or Warp; it consumes any object shaped
+like ``solver.frame.Frame``.
+"""
+
+from .frame_writer import FrameWriteError, FrameWriter, write_obstacles
+from .reader import Series, read_series
+from .series import SeriesEntry, read_pvd, write_pvd
+
+__all__ = [
+    "FrameWriteError",
+    "FrameWriter",
+    "Series",
+    "SeriesEntry",
+    "read_pvd",
+    "read_series",
+    "write_obstacles",
+    "write_pvd",
+]
