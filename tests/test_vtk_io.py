@@ -49,7 +49,8 @@ def make_frame(index: int, time: float, count: int, seed: int) -> Frame:
         positions=rng.random((count, 3), dtype=np.float32),
         point_data=point_data,
         field_data={"scene": "dam_break", "solver": "wcsph", "spacing": 0.025,
-                    "kernel_support": 2, "gravity": np.array([0.0, 0.0, -9.81])},
+                    "kernel_support": 2, "gravity": np.array([0.0, 0.0, -9.81]),
+                    "turbulence_terms": ["hermite", "ssv"]},
     )
 
 
@@ -181,6 +182,8 @@ def test_read_series_round_trip_and_reads_touch_nothing(written_series):
             assert fields["time"] == frame.time and fields["step"] == frame.step
             assert fields["scene"] == "dam_break" and fields["spacing"] == 0.025
             assert fields["kernel_support"] == 2
+            assert fields["turbulence_terms"] == ["hermite", "ssv"]
+            assert fields["gravity"].tolist() == [0.0, 0.0, -9.81]
             grid = series.frame(i)
             assert isinstance(grid, pyvista.UnstructuredGrid)
             assert grid.n_cells == frame.particle_count

@@ -145,20 +145,21 @@ def _normalize_field_value(name: str, value: object) -> np.ndarray | list[str]:
         return np.array([int(value)], dtype=np.int64)
     if isinstance(value, numbers.Real):
         return np.array([float(value)], dtype=np.float64)
-    if isinstance(value, np.generic):
-        value = np.asarray(value).reshape(1)
-    if isinstance(value, (np.ndarray, list, tuple)):
-        if len(value) > 0 and all(isinstance(item, str) for item in value):
-            return [str(item) for item in value]
+    if isinstance(value, (np.ndarray, np.generic, list, tuple)):
         array = np.asarray(value)
+        if array.ndim == 0:
+            array = array.reshape(1)
+        items = list(value) if isinstance(value, (list, tuple)) else array.reshape(-1).tolist()
+        if array.ndim == 1 and items and all(isinstance(item, str) for item in items):
+            return [str(item) for item in items]
         if array.dtype == np.bool_:
             array = array.astype(np.uint8)
         if array.dtype.kind not in "iuf" or array.ndim > 2:
             raise TypeError(
-                f"field_data[{name!r}]: expected numbers or a 1-D/2-D numeric array, "
+                f"field_data[{name!r}]: expected numbers, strings or a 1-D/2-D numeric array, "
                 f"got dtype {array.dtype} with shape {array.shape}"
             )
-        return np.ascontiguousarray(array.reshape(-1) if array.ndim == 0 else array)
+        return np.ascontiguousarray(array)
     raise TypeError(
         f"field_data[{name!r}]: expected a number, a string or a small numeric array, "
         f"got {type(value).__name__}"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, Sequence
 
 import numpy as np
 import pyvista
@@ -87,7 +87,7 @@ class Series:
     file again; nothing is cached and nothing is ever written.
     """
 
-    def __init__(self, times: "np.typing.ArrayLike", files: list[str | os.PathLike],
+    def __init__(self, times: Sequence[float] | np.ndarray, files: Sequence[str | os.PathLike],
                  source: str | os.PathLike | None = None) -> None:
         self.times = np.asarray(times, dtype=np.float64).copy()
         self.times.flags.writeable = False
