@@ -60,6 +60,8 @@ def drift(
     flags: wp.array(dtype=wp.int32),
     sim_time: wp.array(dtype=wp.float64),
     step_count: wp.array(dtype=wp.int64),
+    frame_end: wp.array(dtype=wp.float64),
+    last_step: wp.array(dtype=wp.int32),
 ):
     """x_{t+dt} = x_t + dt u_{t+1/2}; wrap periodic axes; keep a_t as a_{t-1}; health checks."""
     i = wp.tid()
@@ -91,7 +93,10 @@ def drift(
             wp.atomic_add(flags, FLAG_OUTSIDE, 1)
             wp.atomic_max(flags, FLAG_BAD_PARTICLE, i)
     if i == 0:
-        sim_time[0] = sim_time[0] + wp.float64(h)
+        if last_step[0] != 0:
+            sim_time[0] = frame_end[0]  # land exactly on the frame time
+        else:
+            sim_time[0] = sim_time[0] + wp.float64(h)
         step_count[0] = step_count[0] + wp.int64(1)
 
 
@@ -115,6 +120,7 @@ def choose_time_step(
     dt: wp.array(dtype=float),
     dt_prev: wp.array(dtype=float),
     flags: wp.array(dtype=wp.int32),
+    last_step: wp.array(dtype=wp.int32),
 ):
     """dt = min(CFL d/(c + v_max), 0.25 sqrt(d/a_max), 0.125 d^2/nu, max_dt), fitted to the frame end.
 
@@ -134,8 +140,10 @@ def choose_time_step(
     remaining = float(frame_end[0] - sim_time[0])
     if h < ctl.min_dt and remaining > ctl.min_dt:
         flags[FLAG_DT_COLLAPSE] = 1
+    last_step[0] = 0
     if remaining <= h * 1.000001:
         h = remaining
+        last_step[0] = 1
     elif remaining < 2.0 * h:
         h = 0.5 * remaining
     dt_prev[0] = dt[0]

@@ -59,4 +59,4 @@ def compute_boundary_psi(
     for k in range(bnd_self.count[b]):
         j = bnd_self.index[base + k]
         s += cubic_w(wp.length(pair_vector(bx[b], bx[j], p)), p.support)
-    bpsi[b] = p.rest_density / s
+    bpsi[b] = p.boundary_psi_scale * p.rest_density / s

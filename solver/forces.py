@@ -60,7 +60,7 @@ def compute_accelerations(
         d = pair_vector(xi, bx[b], p)
         g = cubic_grad_w(d, p.support)
         if include_pressure != 0:
-            a -= bpsi[b] * (2.0 * pi_term) * g
+            a -= bpsi[b] * pi_term * g
         if p.boundary_viscosity_coeff > 0.0:
             a += (p.boundary_viscosity_coeff * bpsi[b] / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
     accel[i] = a
@@ -94,5 +94,5 @@ def pressure_accelerations(
     bbase = i * bnd.max_count
     for k in range(bnd.count[i]):
         b = bnd.index[bbase + k]
-        a -= bpsi[b] * (2.0 * pi_term) * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+        a -= bpsi[b] * pi_term * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
     accel_p[i] = a

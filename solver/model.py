@@ -35,6 +35,7 @@ class SphParams:
     domain_size: wp.vec3  # [m]
     periodic: wp.vec3  # 1 on periodic axes, 0 elsewhere
     escape_margin: float  # distance beyond a wall face counted as "left the domain" [m]
+    boundary_psi_scale: float  # calibration of Akinci's psi for a single wall layer (see Model)
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,7 @@ class Model:
     mass: float
     lattice_density: float  # sum_j W_ij on the full rest lattice, per unit mass [1/m^3]
     pcisph_delta_dt2: float  # PCISPH delta * dt^2 (Solenthaler & Pajarola 2009) [Pa s^2 m^3/kg]
+    boundary_psi_scale: float  # psi = scale * rho0 / sum_k W_bk, see wall_psi_scale()
     viscosity: float
     boundary_viscosity: float
     gravity: tuple
@@ -73,6 +75,7 @@ class Model:
             mass=mass,
             lattice_density=wsum,
             pcisph_delta_dt2=1.0 / denom,
+            boundary_psi_scale=wall_psi_scale(d, H),
             viscosity=scene.fluid.viscosity,
             boundary_viscosity=scene.boundary.viscosity,
             gravity=tuple(scene.gravity),
@@ -95,6 +98,7 @@ class Model:
         p.domain_size = wp.vec3(*(h - l for h, l in zip(self.domain_hi, self.domain_lo)))
         p.periodic = wp.vec3(*(1.0 if f else 0.0 for f in self.periodic))
         p.escape_margin = 2.0 * self.support
+        p.boundary_psi_scale = self.boundary_psi_scale
         return p
 
     @property
@@ -116,3 +120,28 @@ def expected_max_speed(scene: Scene) -> float:
     if scene.initial_flow is not None:
         speed = max(speed, abs(scene.initial_flow.amplitude))
     return max(math.sqrt(2.0 * g * height), speed, 1e-3)
+
+
+def wall_psi_scale(spacing: float, support: float) -> float:
+    """Scale for Akinci's boundary volumes so that a fluid lattice at rest next to a flat wall has rho0.
+
+    Akinci et al. (2012) set psi_b = rho0 / sum_k W_bk over the wall's own
+    particles. With one wall layer one spacing d from the first fluid layer
+    (our layout) and the cubic spline at H = 2d, a resting lattice particle at
+    the wall then sees 1.064 rho0 (the wall stands in for the missing half
+    space too strongly), which WCSPH turns into a pressure spike at t = 0. The
+    factor computed here (missing half-space density / wall contribution, both
+    from lattice sums) removes that mismatch: 0.70 at H = 2d.
+    """
+    n = int(np.ceil(support / spacing)) + 1
+    r = np.arange(-n, n + 1) * spacing
+    plane_xy = np.stack(np.meshgrid(r, r, indexing="ij"), -1).reshape(-1, 2)
+    r2 = (plane_xy**2).sum(axis=1)
+
+    def plane(z: float) -> float:
+        return float(cubic_w_np(np.sqrt(r2 + z * z), support).sum())
+
+    full = sum(plane(k * spacing) for k in range(-n, n + 1))
+    missing = sum(plane(k * spacing) for k in range(1, n + 1)) / full
+    wall = plane(spacing) / plane(0.0)
+    return missing / wall

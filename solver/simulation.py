@@ -194,7 +194,7 @@ class Simulation:
         """(name, points, triangles) surfaces of the obstacles, for output beside the series."""
         out = []
         for i, (ob, shape) in enumerate(zip(self.scene.obstacles, self._obstacle_shapes())):
-            pts, tris = shape.surface_mesh(self.scene.particles.spacing)
+            pts, tris = shape.surface_mesh(48)
             out.append((ob.name or f"obstacle_{i}_{ob.shape}", np.asarray(pts), np.asarray(tris)))
         return out
 
@@ -240,7 +240,7 @@ class Simulation:
 
     def _time_step(self):
         s = self.state
-        self._launch(choose_time_step, 1, [self.control, self.params, s.frame_end, s.sim_time, s.max_speed, s.max_accel, s.dt, s.dt_prev, s.flags])
+        self._launch(choose_time_step, 1, [self.control, self.params, s.frame_end, s.sim_time, s.max_speed, s.max_accel, s.dt, s.dt_prev, s.flags, s.last_step])
 
     def _neighbors(self):
         s, n = self.state, self.state.count
@@ -312,7 +312,7 @@ class Simulation:
 
     def _drift(self):
         s = self.state
-        self._launch(drift, s.count, [s.x, s.v_half, s.accel, s.accel_prev, s.dt, self.params, s.max_speed, s.flags, s.sim_time, s.step_count])
+        self._launch(drift, s.count, [s.x, s.v_half, s.accel, s.accel_prev, s.dt, self.params, s.max_speed, s.flags, s.sim_time, s.step_count, s.frame_end, s.last_step])
 
     def step(self) -> None:
         """One time step: every pass of :attr:`passes` in order (no host synchronisation except PCISPH's convergence test)."""
@@ -343,7 +343,7 @@ class Simulation:
         target = (self.frame_index + 1) * self.scene.output.frame_dt
         self.state.frame_end.assign(np.array([target], dtype=np.float64))
         guard = 0
-        while self.time < target - 1e-12 * max(1.0, target):
+        while self.time < target:
             self.step()
             guard += 1
             if guard % 64 == 0:

@@ -40,6 +40,7 @@ class State:
         self.max_speed = wp.zeros(1, dtype=float, device=device)
         self.max_accel = wp.zeros(1, dtype=float, device=device)
         self.flags = wp.zeros(4, dtype=wp.int32, device=device)
+        self.last_step = wp.zeros(1, dtype=wp.int32, device=device)
 
     def load(self, x: np.ndarray, v: np.ndarray, ids: np.ndarray) -> None:
         n = len(x)
