@@ -12,7 +12,9 @@ step: u_t ~ u_{t-1/2} + (dt_prev / 2) a_{t-1}.
 
 import warp as wp
 
+from .kernels import cubic_grad_w, cubic_w
 from .model import SphParams
+from .neighbors import NeighborList, pair_vector
 
 # health flag slots (device int array, read once per frame)
 FLAG_NONFINITE = 0
@@ -150,3 +152,48 @@ def choose_time_step(
     dt[0] = h
     max_speed[0] = 0.0
     max_accel[0] = 0.0
+
+
+@wp.kernel
+def particle_shift(
+    x: wp.array(dtype=wp.vec3),
+    fluid: NeighborList,
+    p: SphParams,
+    coeff: float,
+    shift: wp.array(dtype=wp.vec3),
+):
+    """Particle shifting (Lind et al. 2012, with the Monaghan 2000 anti-clustering term):
+    dx_i = -coeff H^2 sum_j (m/rho0) (1 + 0.2 (W_ij/W(d))^4) grad W_ij, capped at 0.1 d.
+    Keeps the particle distribution regular in flows without a free surface (Taylor-Green)."""
+    i = wp.tid()
+    xi = x[i]
+    g = wp.vec3(0.0)
+    base = i * fluid.max_count
+    vol = p.mass / p.rest_density
+    for k in range(fluid.count[i]):
+        j = fluid.index[base + k]
+        if j != i:
+            d = pair_vector(xi, x[j], p)
+            fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref
+            g += vol * (1.0 + 0.2 * fw * fw * fw * fw) * cubic_grad_w(d, p.support)
+    s = -coeff * p.support * p.support * g
+    cap = 0.1 * p.spacing
+    ls = wp.length(s)
+    if ls > cap:
+        s = s * (cap / ls)
+    shift[i] = s
+
+
+@wp.kernel
+def apply_shift(x: wp.array(dtype=wp.vec3), shift: wp.array(dtype=wp.vec3), p: SphParams):
+    i = wp.tid()
+    xn = x[i] + shift[i]
+    for a in range(3):
+        if p.periodic[a] > 0.0:
+            L = p.domain_size[a]
+            c = xn[a] - p.domain_lo[a]
+            c = c - L * wp.floor(c / L)
+            if c >= L:
+                c = c - L
+            xn[a] = p.domain_lo[a] + c
+    x[i] = xn

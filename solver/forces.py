@@ -5,6 +5,10 @@ Pressure (symmetric SPH gradient, Monaghan 2005):
 The wall term mirrors the fluid particle's pressure into the wall (Akinci et al.
 2012 with pressure mirroring, as in SPlisHSPlasH).
 
+Where pressure is negative (periodic flows without pressure clamping), the
+artificial pressure of Monaghan (2000) counters the tensile instability:
+    a_i -= m sum_j R_ij (W_ij / W(d))^4 grad W_ij,  R_ij = eps (|p_i|/rho_i^2 [p_i<0] + |p_j|/rho_j^2 [p_j<0])
+
 Viscosity (the SPH Laplacian of Monaghan 2005, for a physical kinematic nu):
     a_i^v = 2(d+2) nu sum_j (m/rho_j) (u_ij . x_ij) / (|x_ij|^2 + 0.01 H^2) grad W_ij
 and, for wall friction nu_w, the same sum over boundary particles with u_b = 0
@@ -13,7 +17,7 @@ and volume psi_b / rho0.
 
 import warp as wp
 
-from .kernels import cubic_grad_w
+from .kernels import cubic_grad_w, cubic_w
 from .model import SphParams
 from .neighbors import NeighborList, pair_vector
 
@@ -41,6 +45,7 @@ def compute_accelerations(
     pi_term = float(0.0)
     if include_pressure != 0:
         pi_term = pressure[i] / (rhoi * rhoi)
+    ri = p.tensile_coeff * wp.max(-pi_term, 0.0)
     eps = 0.01 * p.support * p.support
     a = p.gravity
     base = i * fluid.max_count
@@ -51,7 +56,12 @@ def compute_accelerations(
             g = cubic_grad_w(d, p.support)
             if include_pressure != 0:
                 rhoj = rho[j]
-                a -= p.mass * (pi_term + pressure[j] / (rhoj * rhoj)) * g
+                pj_term = pressure[j] / (rhoj * rhoj)
+                a -= p.mass * (pi_term + pj_term) * g
+                rij = ri + p.tensile_coeff * wp.max(-pj_term, 0.0)
+                if rij > 0.0:
+                    fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref
+                    a -= p.mass * rij * (fw * fw * fw * fw) * g
             if p.viscosity_coeff > 0.0:
                 a += (p.viscosity_coeff * p.mass / rho[j] * wp.dot(ui - u[j], d) / (wp.dot(d, d) + eps)) * g
     bbase = i * bnd.max_count

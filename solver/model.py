@@ -16,6 +16,7 @@ import warp as wp
 from .kernels import cubic_grad_w_np, cubic_w_np, lattice_offsets
 from .scene import Scene
 
+WALL_LAYERS = 2  # lattice layers sampled for the domain walls
 VISCOSITY_DIM_FACTOR = 2.0 * (3 + 2)  # 2(d+2), d = 3: Monaghan's SPH Laplacian for a physical viscosity
 
 
@@ -36,6 +37,8 @@ class SphParams:
     periodic: wp.vec3  # 1 on periodic axes, 0 elsewhere
     escape_margin: float  # distance beyond a wall face counted as "left the domain" [m]
     boundary_psi_scale: float  # calibration of Akinci's psi for a single wall layer (see Model)
+    tensile_coeff: float  # Monaghan (2000) artificial-pressure factor eps for negative pressures
+    tensile_w_ref: float  # W(d), the kernel at one particle spacing [1/m^3]
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,7 @@ class Model:
     mass: float
     lattice_density: float  # sum_j W_ij on the full rest lattice, per unit mass [1/m^3]
     pcisph_delta_dt2: float  # PCISPH delta * dt^2 (Solenthaler & Pajarola 2009) [Pa s^2 m^3/kg]
+    tensile_coeff: float
     boundary_psi_scale: float  # psi = scale * rho0 / sum_k W_bk, see wall_psi_scale()
     viscosity: float
     boundary_viscosity: float
@@ -75,7 +79,8 @@ class Model:
             mass=mass,
             lattice_density=wsum,
             pcisph_delta_dt2=1.0 / denom,
-            boundary_psi_scale=wall_psi_scale(d, H),
+            boundary_psi_scale=wall_psi_scale(d, H, WALL_LAYERS),
+            tensile_coeff=scene.solver.wcsph.tensile_correction if scene.solver.method == "wcsph" else 0.0,
             viscosity=scene.fluid.viscosity,
             boundary_viscosity=scene.boundary.viscosity,
             gravity=tuple(scene.gravity),
@@ -99,6 +104,8 @@ class Model:
         p.periodic = wp.vec3(*(1.0 if f else 0.0 for f in self.periodic))
         p.escape_margin = 2.0 * self.support
         p.boundary_psi_scale = self.boundary_psi_scale
+        p.tensile_coeff = self.tensile_coeff
+        p.tensile_w_ref = float(cubic_w_np(np.array([self.spacing]), self.support)[0])
         return p
 
     @property
@@ -122,16 +129,16 @@ def expected_max_speed(scene: Scene) -> float:
     return max(math.sqrt(2.0 * g * height), speed, 1e-3)
 
 
-def wall_psi_scale(spacing: float, support: float) -> float:
+def wall_psi_scale(spacing: float, support: float, layers: int = 2) -> float:
     """Scale for Akinci's boundary volumes so that a fluid lattice at rest next to a flat wall has rho0.
 
     Akinci et al. (2012) set psi_b = rho0 / sum_k W_bk over the wall's own
-    particles. With one wall layer one spacing d from the first fluid layer
-    (our layout) and the cubic spline at H = 2d, a resting lattice particle at
-    the wall then sees 1.064 rho0 (the wall stands in for the missing half
-    space too strongly), which WCSPH turns into a pressure spike at t = 0. The
-    factor computed here (missing half-space density / wall contribution, both
-    from lattice sums) removes that mismatch: 0.70 at H = 2d.
+    particles. With our walls (``layers`` lattice layers, the first one spacing d
+    from the first fluid layer) and the cubic spline at H = 2d, a resting
+    lattice particle at the wall would see more than rho0 (the wall stands in
+    for the missing half space too strongly), which WCSPH turns into a pressure
+    spike at t = 0. The factor (missing half-space density / wall contribution,
+    both from lattice sums) removes that mismatch.
     """
     n = int(np.ceil(support / spacing)) + 1
     r = np.arange(-n, n + 1) * spacing
@@ -143,5 +150,8 @@ def wall_psi_scale(spacing: float, support: float) -> float:
 
     full = sum(plane(k * spacing) for k in range(-n, n + 1))
     missing = sum(plane(k * spacing) for k in range(1, n + 1)) / full
-    wall = plane(spacing) / plane(0.0)
+    wall = 0.0
+    for layer in range(layers):
+        own = sum(plane(abs(layer - other) * spacing) for other in range(layers))
+        wall += plane((1 + layer) * spacing) / own
     return missing / wall

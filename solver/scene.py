@@ -142,12 +142,16 @@ class WCSPHSettings:
     exponent: float = field(default=7.0, metadata=_doc("Tait exponent gamma, 1..7"))
     background_pressure: float = field(default=0.0, metadata=_doc("pressure added everywhere [Pa], >= 0"))
     clamp_negative_pressure: bool = field(default=True, metadata=_doc("p = max(p, 0): needed at free surfaces"))
+    tensile_correction: float = field(
+        default=0.2, metadata=_doc("Monaghan (2000) artificial pressure eps where p < 0 (acts only without clamping); 0..0.5")
+    )
 
     def __post_init__(self):
         if self.speed_of_sound is not None:
             _check(self.speed_of_sound > 0, "speed_of_sound", f"must be positive, got {self.speed_of_sound}")
         _check(1.0 <= self.exponent <= 7.0, "exponent", f"must be in [1, 7], got {self.exponent}")
         _check(self.background_pressure >= 0, "background_pressure", "must be >= 0")
+        _check(0.0 <= self.tensile_correction <= 0.5, "tensile_correction", f"must be in [0, 0.5], got {self.tensile_correction}")
 
 
 @dataclass(frozen=True)
@@ -174,6 +178,9 @@ class SolverSettings:
     cfl: float = field(default=0.4, metadata=_doc("Courant number lambda in dt = lambda d / v; (0, 1]"))
     max_dt: float = field(default=2.0e-3, metadata=_doc("largest time step [s]"))
     min_dt: float = field(default=1.0e-7, metadata=_doc("a step below this stops the run as unstable [s]"))
+    particle_shifting: float = field(
+        default=0.0, metadata=_doc("particle-shifting coefficient (Lind et al. 2012), 0 = off; 0.01..0.1 for flows without a free surface")
+    )
     wcsph: WCSPHSettings = field(default_factory=WCSPHSettings, metadata=_doc("WCSPH settings"))
     pcisph: PCISPHSettings = field(default_factory=PCISPHSettings, metadata=_doc("PCISPH settings"))
 
@@ -181,6 +188,7 @@ class SolverSettings:
         _check(0 < self.cfl <= 1.0, "cfl", f"must be in (0, 1], got {self.cfl}")
         _check(self.max_dt > 0, "max_dt", "must be positive")
         _check(0 < self.min_dt <= self.max_dt, "min_dt", "must be positive and <= max_dt")
+        _check(0.0 <= self.particle_shifting <= 0.5, "particle_shifting", f"must be in [0, 0.5], got {self.particle_shifting}")
 
 
 @dataclass(frozen=True)

@@ -28,11 +28,13 @@ from .advection import (
     drift,
     extrapolate_velocity,
     kick,
+    apply_shift,
+    particle_shift,
 )
 from .density import compute_boundary_psi, compute_density
 from .forces import compute_accelerations, pressure_accelerations
 from .frame import Frame
-from .model import Model, expected_max_speed
+from .model import WALL_LAYERS, Model, expected_max_speed
 from .neighbors import NeighborSearch
 from .pressure.pcisph import add_arrays, correct_pressure, predict_positions
 from .pressure.wcsph import tait_params, tait_pressure
@@ -206,7 +208,7 @@ class Simulation:
             # wall layer half a spacing outside each non-periodic face: fluid-wall distance = d
             lo = tuple(l if per else l - 0.5 * d for l, per in zip(scene.domain.lo, periodic))
             hi = tuple(h if per else h + 0.5 * d for h, per in zip(scene.domain.hi, periodic))
-            walls = geometry.DomainWalls(lo, hi, open_top=scene.domain.open_top, periodic=periodic)
+            walls = geometry.DomainWalls(lo, hi, open_top=scene.domain.open_top, periodic=periodic, layers=WALL_LAYERS)
             parts.append(walls.sample_surface(d))
         for shape in self._obstacle_shapes():
             parts.append(shape.sample_surface(d))
@@ -233,6 +235,9 @@ class Simulation:
         else:
             passes += [("velocity at t", self._extrapolate), ("non-pressure forces", self._forces_nonpressure), ("pressure (PCISPH)", self._pcisph_solve)]
         passes += [("kick", self._kick), ("drift", self._drift)]
+        if self.scene.solver.particle_shifting > 0.0:
+            self.shift = wp.zeros(self.state.capacity, dtype=wp.vec3, device=self.device)
+            passes.append(("particle shifting", self._shift))
         return passes
 
     def _launch(self, kernel, dim, inputs):
@@ -313,6 +318,11 @@ class Simulation:
     def _drift(self):
         s = self.state
         self._launch(drift, s.count, [s.x, s.v_half, s.accel, s.accel_prev, s.dt, self.params, s.max_speed, s.flags, s.sim_time, s.step_count, s.frame_end, s.last_step])
+
+    def _shift(self):
+        s = self.state
+        self._launch(particle_shift, s.count, [s.x, self.fluid_nb.lists, self.params, self.scene.solver.particle_shifting, self.shift])
+        self._launch(apply_shift, s.count, [s.x, self.shift, self.params])
 
     def step(self) -> None:
         """One time step: every pass of :attr:`passes` in order (no host synchronisation except PCISPH's convergence test)."""
