@@ -1,0 +1,103 @@
+"""Solver behaviour: PCISPH convergence, conservation, determinism of the set-up, scene validation."""
+
+import numpy as np
+import pytest
+
+from solver.scene import SceneError, load_scene
+from solver.simulation import Simulation
+from validation_cases import SCENES
+
+
+@pytest.mark.parametrize("target", [0.01, 0.003])
+def test_pcisph_holds_density_error_target(target):
+    scene = load_scene(SCENES / "quick.toml", [f"solver.pcisph.max_density_error={target}", "solver.pcisph.max_iterations=100"])
+    sim = Simulation(scene, device="cpu")
+    worst, iterations, steps = 0.0, 0, 0
+    for _ in range(8):
+        sim.advance_frame()
+        st = sim.reset_stats()
+        worst = max(worst, st.max_density_error)
+        iterations += st.pressure_iterations
+        steps += st.steps
+    print(target, worst, iterations / steps)
+    assert worst < target  # mean compression after every solve
+    assert iterations / steps >= scene.solver.pcisph.min_iterations
+
+
+def test_pcisph_stricter_target_costs_more_iterations():
+    def mean_iterations(target):
+        sim = Simulation(load_scene(SCENES / "quick.toml", [f"solver.pcisph.max_density_error={target}", "solver.pcisph.max_iterations=100"]), device="cpu")
+        for _ in range(6):
+            sim.advance_frame()
+        return sim.stats.pressure_iterations / sim.stats.steps
+
+    assert mean_iterations(0.001) > mean_iterations(0.02)
+
+
+def test_mass_and_ids_conserved_in_a_dam_break():
+    scene = load_scene(SCENES / "quick.toml", ["solver.method=wcsph"])
+    sim = Simulation(scene, device="cpu")
+    f0 = sim.frame()
+    for _ in range(5):
+        sim.advance_frame()
+    f = sim.frame()
+    assert f.particle_count == f0.particle_count
+    assert np.array_equal(np.sort(f.point_data["id"]), np.sort(f0.point_data["id"]))
+    # the wall particles sit half a spacing outside the domain faces: nothing may pass them
+    half = 0.5 * scene.particles.spacing
+    lo, hi = np.array(scene.domain.lo) - half, np.array(scene.domain.hi) + half
+    assert ((f.positions > lo) & (f.positions < hi)).all()
+    assert np.isfinite(f.point_data["velocity"]).all()
+    assert f.time == pytest.approx(5 / scene.output.frame_rate, abs=1e-12)
+
+
+def test_initial_density_is_rest_density_in_the_bulk_and_at_walls():
+    sim = Simulation(load_scene(SCENES / "hydrostatic.toml"), device="cpu")
+    f = sim.frame()
+    y = f.positions[:, 1]
+    rho = f.point_data["density"]
+    below_surface = y < 0.4 - 2 * 0.02
+    assert np.abs(rho[below_surface] / 1000.0 - 1.0).max() < 0.02  # walls calibrated (Model.wall_psi_scale)
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    return p
+
+
+BASE = (SCENES / "quick.toml").read_text()
+
+
+@pytest.mark.parametrize(
+    "edit, key, words",
+    [
+        (lambda s: s.replace("[solver]", "[solver]\nmetod = 1"), "solver.metod", "unknown key"),
+        (lambda s: s.replace("spacing = 0.02", 'spacing = "small"'), "particles.spacing", "expected a number"),
+        (lambda s: s.replace("spacing = 0.02", "spacing = -0.02"), "particles.spacing", "positive"),
+        (lambda s: s.replace('method = "pcisph"', 'method = "sph"'), "solver.method", "one of"),
+        (lambda s: s.replace("hi = [0.28, 0.4, 0.24]", "hi = [0.28, 0.9, 0.24]"), "fluid_blocks.0", "outside the domain"),
+        (lambda s: s + '\n[[obstacles]]\nshape = "mesh"\nfile = "nope.obj"\n', "obstacles.0.file", "not found"),
+        (lambda s: s + '\n[[obstacles]]\nshape = "sphere"\ncenter = [0.5, 0.1, 0.1]\n', "obstacles.0.radius", "needs"),
+        (lambda s: s.replace("frames = 20", "frames = -3"), "output.frames", ">= 0"),
+    ],
+)
+def test_bad_scenes_name_the_key(tmp_path, edit, key, words):
+    with pytest.raises(SceneError) as err:
+        load_scene(_write(tmp_path, edit(BASE)))
+    msg = str(err.value)
+    assert key in msg and words in msg and "\n" not in msg
+
+
+def test_overrides(tmp_path):
+    s = load_scene(SCENES / "quick.toml", ["particles.spacing=0.05", "solver.method=wcsph", "fluid_blocks.0.velocity=[1, 0, 0]"])
+    assert s.particles.spacing == 0.05 and s.solver.method == "wcsph" and s.fluid_blocks[0].velocity == (1.0, 0.0, 0.0)
+    with pytest.raises(SceneError, match="fluid_blocks.3"):
+        load_scene(SCENES / "quick.toml", ["fluid_blocks.3.lo=[0,0,0]"])
+    with pytest.raises(SceneError, match="solver.cfl"):
+        load_scene(SCENES / "quick.toml", ["solver.cfl=2.0"])
+
+
+@pytest.mark.parametrize("name", ["quick", "dam_break", "hydrostatic", "taylor_green_2d", "dam_break_2d_ko"])
+def test_sample_scenes_load(name):
+    assert load_scene(SCENES / f"{name}.toml").name == name
