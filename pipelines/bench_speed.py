@@ -78,6 +78,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json")
     ap.add_argument("--label", default="")
     args = ap.parse_args(argv)
+    import warp as wp
+
+    wp.config.quiet = True
     from solver.simulation import default_device
 
     r = run_benchmark(args.scene, device=args.device or default_device(), frames=args.frames, warmup=args.warmup, overrides=args.overrides, profile=args.profile)

@@ -108,6 +108,7 @@ class StepControl:
     max_dt: float
     min_dt: float
     sound_speed: float  # 0 for incompressible solvers
+    speed_floor: float  # expected flow speed scale (free fall from the highest fluid) [m/s]
     viscosity: float  # largest kinematic viscosity [m^2/s]
 
 
@@ -124,16 +125,19 @@ def choose_time_step(
     flags: wp.array(dtype=wp.int32),
     last_step: wp.array(dtype=wp.int32),
 ):
-    """dt = min(CFL d/(c + v_max), 0.25 sqrt(d/a_max), 0.125 d^2/nu, max_dt), fitted to the frame end.
+    """dt = min(CFL d/max(c + v_max, v_ref), 0.25 sqrt(d/a_max), 0.125 d^2/nu, max_dt), fitted to the frame end.
 
-    One thread; reads the maxima the previous step recorded and resets them.
+    v_ref, the free-fall speed of the scene, keeps incompressible solvers (c = 0)
+    from taking steps that only a still fluid allows (PCISPH diverges at rest
+    when dt is not tied to the spacing). One thread; reads the maxima the previous step recorded and resets them.
     The last steps of a frame are evened out so that no sliver step remains.
     """
     d = p.spacing
     h = ctl.max_dt
     vmax = max_speed[0]
-    if vmax + ctl.sound_speed > 0.0:
-        h = wp.min(h, ctl.cfl * d / (vmax + ctl.sound_speed))
+    signal = wp.max(vmax + ctl.sound_speed, ctl.speed_floor)
+    if signal > 0.0:
+        h = wp.min(h, ctl.cfl * d / signal)
     amax = max_accel[0]
     if amax > 0.0:
         h = wp.min(h, 0.25 * wp.sqrt(d / amax))

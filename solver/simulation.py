@@ -41,7 +41,6 @@ from .pressure.wcsph import tait_params, tait_pressure
 from .scene import Scene
 from .state import State
 
-wp.config.quiet = True
 
 
 class SimulationError(RuntimeError):
@@ -135,6 +134,7 @@ class Simulation:
         self.control.max_dt = solver.max_dt
         self.control.min_dt = solver.min_dt
         self.control.sound_speed = sound
+        self.control.speed_floor = expected_max_speed(scene)
         self.control.viscosity = max(self.model.viscosity, self.model.boundary_viscosity)
         self.passes: list[tuple[str, Callable[[], None]]] = self._build_passes()
         # density and pressure of the initial state, so frame 0 carries real fields
@@ -372,8 +372,15 @@ class Simulation:
         step = int(self.state.step_count.numpy()[0])
         where = ""
         bad = int(flags[FLAG_BAD_PARTICLE])
+        x = self.state.x.numpy()[: self.state.count]
+        lo = np.asarray(self.model.domain_lo) - 2.0 * self.model.support
+        hi = np.asarray(self.model.domain_hi) + 2.0 * self.model.support
+        outside = (~np.isfinite(x).all(axis=1)) | ((x < lo) | (x > hi))[:, [not p for p in self.model.periodic]].any(axis=1)
+        flags = np.array(flags).copy()
+        if flags[FLAG_OUTSIDE]:
+            flags[FLAG_OUTSIDE] = max(int(outside.sum()), 1)
         if 0 <= bad < self.state.count:
-            xb = self.state.x.numpy()[bad]
+            xb = x[bad]
             where = f" (particle {int(self.state.ids.numpy()[bad])} at ({xb[0]:.4g}, {xb[1]:.4g}, {xb[2]:.4g}) m)"
         when = f"at step {step}, t = {t:.5g} s"
         if flags[FLAG_NONFINITE]:
