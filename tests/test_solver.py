@@ -101,3 +101,10 @@ def test_overrides(tmp_path):
 @pytest.mark.parametrize("name", ["quick", "dam_break", "hydrostatic", "taylor_green_2d", "dam_break_2d_ko"])
 def test_sample_scenes_load(name):
     assert load_scene(SCENES / f"{name}.toml").name == name
+
+
+def test_scene_format_doc_is_current():
+    from pipelines.scene_docs import render
+
+    doc = (SCENES.parent / "docs" / "scene_format.md").read_text()
+    assert doc == render(), "regenerate: python -m pipelines.scene_docs > docs/scene_format.md"
