@@ -21,6 +21,10 @@ from .kernels import cubic_grad_w, cubic_w
 from .model import SphParams
 from .neighbors import NeighborList, pair_vector
 
+TERM_PRESSURE = wp.constant(1)
+TERM_VISCOSITY = wp.constant(2)
+TERM_GRAVITY = wp.constant(4)
+
 
 @wp.kernel
 def compute_accelerations(
@@ -33,12 +37,14 @@ def compute_accelerations(
     bpsi: wp.array(dtype=float),
     bnd: NeighborList,
     p: SphParams,
-    include_pressure: int,
+    terms: int,
     accel: wp.array(dtype=wp.vec3),
     max_accel: wp.array(dtype=float),
 ):
-    """a_i = g + a_i^v (+ a_i^p when include_pressure); records max |a| for the time step."""
+    """a_i = the sum of the terms selected by the bit mask (TERM_PRESSURE | TERM_VISCOSITY | TERM_GRAVITY); records max |a|."""
     i = wp.tid()
+    include_pressure = terms & TERM_PRESSURE
+    include_viscosity = terms & TERM_VISCOSITY
     xi = x[i]
     ui = u[i]
     rhoi = rho[i]
@@ -47,7 +53,9 @@ def compute_accelerations(
         pi_term = pressure[i] / (rhoi * rhoi)
     ri = p.tensile_coeff * wp.max(-pi_term, 0.0)
     eps = 0.01 * p.support * p.support
-    a = p.gravity
+    a = wp.vec3(0.0)
+    if (terms & TERM_GRAVITY) != 0:
+        a = p.gravity
     base = i * fluid.max_count
     for k in range(fluid.count[i]):
         j = fluid.index[base + k]
@@ -62,7 +70,7 @@ def compute_accelerations(
                 if rij > 0.0:
                     fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref
                     a -= p.mass * rij * (fw * fw * fw * fw) * g
-            if p.viscosity_coeff > 0.0:
+            if include_viscosity != 0 and p.viscosity_coeff > 0.0:
                 a += (p.viscosity_coeff * p.mass / rho[j] * wp.dot(ui - u[j], d) / (wp.dot(d, d) + eps)) * g
     bbase = i * bnd.max_count
     for k in range(bnd.count[i]):
@@ -71,7 +79,7 @@ def compute_accelerations(
         g = cubic_grad_w(d, p.support)
         if include_pressure != 0:
             a -= bpsi[b] * pi_term * g
-        if p.boundary_viscosity_coeff > 0.0:
+        if include_viscosity != 0 and p.boundary_viscosity_coeff > 0.0:
             a += (p.boundary_viscosity_coeff * bpsi[b] / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
     accel[i] = a
     wp.atomic_max(max_accel, 0, wp.length(a))

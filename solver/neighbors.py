@@ -52,6 +52,26 @@ def image_needed(s: int, axis: int, xi: wp.vec3, radius: float, p: SphParams) ->
     return ok
 
 
+@wp.func
+def image_offset(s: int, p: SphParams) -> wp.vec3:
+    """Shift of image s in 0..26; s = 0 is the particle itself (no shift)."""
+    c = (s + 13) % 27
+    return wp.vec3(
+        float(c % 3 - 1) * p.domain_size[0], float((c / 3) % 3 - 1) * p.domain_size[1], float(c / 9 - 1) * p.domain_size[2]
+    )
+
+
+@wp.func
+def image_active(s: int, xi: wp.vec3, radius: float, p: SphParams) -> bool:
+    """Whether image s can hold neighbours of xi within radius (see :func:`image_needed`)."""
+    c = (s + 13) % 27
+    return (
+        image_needed(c % 3 - 1, 0, xi, radius, p)
+        and image_needed((c / 3) % 3 - 1, 1, xi, radius, p)
+        and image_needed(c / 9 - 1, 2, xi, radius, p)
+    )
+
+
 @wp.kernel
 def build_neighbor_list(
     grid: wp.uint64,
@@ -73,15 +93,8 @@ def build_neighbor_list(
     if use_images != 0:
         shifts = 27
     for s in range(shifts):
-        sx = int(0)
-        sy = int(0)
-        sz = int(0)
-        if use_images != 0:
-            sx = s % 3 - 1
-            sy = (s / 3) % 3 - 1
-            sz = s / 9 - 1
-        if image_needed(sx, 0, xi, radius, p) and image_needed(sy, 1, xi, radius, p) and image_needed(sz, 2, xi, radius, p):
-            q = xi + wp.vec3(float(sx) * p.domain_size[0], float(sy) * p.domain_size[1], float(sz) * p.domain_size[2])
+        if image_active(s, xi, radius, p):
+            q = xi + image_offset(s, p)
             for j in wp.hash_grid_query(grid, q, radius):
                 d = q - source_x[j]
                 if wp.dot(d, d) < r2:

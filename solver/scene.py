@@ -201,6 +201,71 @@ class BoundarySettings:
         _check(self.viscosity >= 0, "viscosity", "must be >= 0")
 
 
+@dataclass(frozen=True)
+class ScaleSettings:
+    """One vorticity scale: its force weight k (Section 4.6) and its vorticity evolution (Eq. 12)."""
+
+    k: float = field(default=0.0, metadata=_doc("turbulence-scaling weight k_L / k_N / k_S in f_ext = k_L f_L + k_N f_N + k_S f_S; 0 = off (no kernel, no memory); 0..10"))
+    source_rate: float = field(
+        default=50.0, metadata=_doc("Eq. 12 source T(u) = source_rate (omega_computed - omega_carried) [1/s]; large = carried equals computed")
+    )
+    attenuation: float = field(default=2.0, metadata=_doc("Eq. 12 attenuation: carried vorticity decays as exp(-attenuation t) [1/s], >= 0"))
+
+    def __post_init__(self):
+        _check(0.0 <= self.k <= 10.0, "k", f"must be in [0, 10], got {self.k}")
+        _check(self.source_rate > 0.0, "source_rate", f"must be positive, got {self.source_rate}")
+        _check(self.attenuation >= 0.0, "attenuation", f"must be >= 0, got {self.attenuation}")
+
+
+@dataclass(frozen=True)
+class LargeScaleSettings(ScaleSettings):
+    """Large scale: instant kernels (Sections 4.2-4.3)."""
+
+    kernel_radius_factor: float = field(default=3.0, metadata=_doc("instant-kernel radius h_L = factor * H (H: SPH support); 1.5..8"))
+    kernel_spacing_factor: float = field(default=0.6, metadata=_doc("Poisson-disk minimum distance between kernels = factor * h_L; 0.3..1"))
+    regenerate_every: int = field(default=1, metadata=_doc("regenerate the instant kernels every this many frames (the paper: 1)"))
+
+    def __post_init__(self):
+        super().__post_init__()
+        _check(1.5 <= self.kernel_radius_factor <= 8.0, "kernel_radius_factor", f"must be in [1.5, 8], got {self.kernel_radius_factor}")
+        _check(0.3 <= self.kernel_spacing_factor <= 1.0, "kernel_spacing_factor", f"must be in [0.3, 1], got {self.kernel_spacing_factor}")
+        _check(self.regenerate_every >= 1, "regenerate_every", "must be >= 1")
+
+
+@dataclass(frozen=True)
+class SmallScaleSettings(ScaleSettings):
+    """Small scale: the SSV model (Section 4.5, Algorithm 1)."""
+
+    alpha: float = field(default=0.4, metadata=_doc("low-pass filter weight alpha of Eq. 10; the paper: 0.3..0.5"))
+    filter_radius_factor: float = field(default=2.0, metadata=_doc("effective filter radius h_e = factor * H (the paper: 2)"))
+
+    def __post_init__(self):
+        super().__post_init__()
+        _check(0.3 <= self.alpha <= 0.5, "alpha", f"must be in [0.3, 0.5] (Algorithm 1), got {self.alpha}")
+        _check(1.0 <= self.filter_radius_factor <= 3.0, "filter_radius_factor", f"must be in [1, 3], got {self.filter_radius_factor}")
+
+
+@dataclass(frozen=True)
+class TurbulenceSettings:
+    """The paper's method: Hermite advection (Section 3.2) and multi-scale vorticity confinement (Section 4)."""
+
+    hermite: bool = field(default=False, metadata=_doc("Hermite-interpolated u_t (Eq. 2, Appendix B) instead of the linear mean"))
+    hermite_threshold: float = field(default=0.05, metadata=_doc("k_u: correct only where |u_t| > k_u [m/s], >= 0"))
+    epsilon: float = field(default=0.1, metadata=_doc("epsilon of Eq. 6, f = epsilon (N x omega); [m/s] for the large and normal scales (omega in 1/s), see docs/method.md; 0..5"))
+    large: LargeScaleSettings = field(default_factory=LargeScaleSettings, metadata=_doc("large-scale vorticity (instant kernels)"))
+    normal: ScaleSettings = field(default_factory=ScaleSettings, metadata=_doc("normal-scale vorticity (SPH curl, Eq. 3)"))
+    small: SmallScaleSettings = field(default_factory=SmallScaleSettings, metadata=_doc("small-scale vorticity (SSV model)"))
+    kernel_output: bool = field(default=False, metadata=_doc("write the instant-kernel positions of every frame as their own series (Figure 4)"))
+
+    def __post_init__(self):
+        _check(self.hermite_threshold >= 0.0, "hermite_threshold", "must be >= 0")
+        _check(0.0 <= self.epsilon <= 5.0, "epsilon", f"must be in [0, 5], got {self.epsilon}")
+
+    @property
+    def any_vorticity(self) -> bool:
+        return self.epsilon > 0 and (self.large.k > 0 or self.normal.k > 0 or self.small.k > 0)
+
+
 ShapeName = Literal["box", "sphere", "cylinder", "mesh"]
 _SHAPE_KEYS = {
     "box": {"lo", "hi"},
@@ -247,7 +312,10 @@ class Obstacle:
 
 _ALL_SHAPE_KEYS = {"lo", "hi", "center", "radius", "base", "axis", "height", "file"}
 
-OUTPUT_FIELDS = ("velocity", "speed", "density", "pressure", "id")
+VORTICITY_FIELDS = tuple(
+    f"vorticity_{scale}{suffix}" for scale in ("large", "normal", "small") for suffix in ("", "_magnitude")
+)
+OUTPUT_FIELDS = ("velocity", "speed", "density", "pressure", "id") + VORTICITY_FIELDS
 
 
 @dataclass(frozen=True)
@@ -283,6 +351,7 @@ class Scene:
     gravity: Vec3 = field(default=(0.0, -9.81, 0.0), metadata=_doc("gravitational acceleration [m/s^2] (y is up)"))
     solver: SolverSettings = field(default_factory=SolverSettings, metadata=_doc("pressure solver and time step"))
     boundary: BoundarySettings = field(default_factory=BoundarySettings, metadata=_doc("wall treatment"))
+    turbulence: TurbulenceSettings = field(default_factory=TurbulenceSettings, metadata=_doc("the paper's turbulence method (all off by default)"))
     obstacles: tuple[Obstacle, ...] = field(default=(), metadata=_doc("static solids ([[obstacles]])"))
     output: OutputSettings = field(default_factory=OutputSettings, metadata=_doc("output"))
     source_dir: str = field(default=".", metadata={"doc": "folder of the scene file (set by the loader)", "internal": True})

@@ -32,7 +32,7 @@ from .advection import (
     particle_shift,
 )
 from .density import compute_boundary_psi, compute_density
-from .forces import compute_accelerations, pressure_accelerations
+from .forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY, compute_accelerations, pressure_accelerations
 from .frame import Frame
 from .model import WALL_LAYERS, Model, expected_max_speed
 from .neighbors import NeighborSearch
@@ -136,6 +136,12 @@ class Simulation:
         self.control.sound_speed = sound
         self.control.speed_floor = expected_max_speed(scene)
         self.control.viscosity = max(self.model.viscosity, self.model.boundary_viscosity)
+        from .turbulence.method import TurbulenceMethod
+
+        self.turbulence = TurbulenceMethod(self)
+        visc = 0 if self.turbulence.replaces_viscosity else int(TERM_VISCOSITY)
+        self.terms_full = int(TERM_PRESSURE) | visc | int(TERM_GRAVITY)
+        self.terms_nonpressure = visc | int(TERM_GRAVITY)
         self.passes: list[tuple[str, Callable[[], None]]] = self._build_passes()
         # density and pressure of the initial state, so frame 0 carries real fields
         self._neighbors()
@@ -234,7 +240,9 @@ class Simulation:
             passes += [("pressure (Tait)", self._equation_of_state), ("velocity at t", self._extrapolate), ("forces", self._forces_wcsph)]
         else:
             passes += [("velocity at t", self._extrapolate), ("non-pressure forces", self._forces_nonpressure), ("pressure (PCISPH)", self._pcisph_solve)]
-        passes += [("kick", self._kick), ("drift", self._drift)]
+        passes += [("kick", self._kick)]
+        passes += self.turbulence.passes()
+        passes += [("drift", self._drift)]
         if self.scene.solver.particle_shifting > 0.0:
             self.shift = wp.zeros(self.state.capacity, dtype=wp.vec3, device=self.device)
             passes.append(("particle shifting", self._shift))
@@ -272,7 +280,7 @@ class Simulation:
         self._launch(
             compute_accelerations,
             s.count,
-            [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, 1, s.accel, s.max_accel],
+            [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.terms_full, s.accel, s.max_accel],
         )
 
     def _forces_nonpressure(self):
@@ -280,7 +288,7 @@ class Simulation:
         self._launch(
             compute_accelerations,
             s.count,
-            [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, 0, self.accel_np, s.max_accel],
+            [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.terms_nonpressure, self.accel_np, s.max_accel],
         )
 
     def _pcisph_solve(self):
@@ -352,6 +360,7 @@ class Simulation:
         t0 = time.perf_counter()
         target = (self.frame_index + 1) * self.scene.output.frame_dt
         self.state.frame_end.assign(np.array([target], dtype=np.float64))
+        self.turbulence.start_frame(self.frame_index)
         guard = 0
         while self.time < target:
             self.step()
@@ -411,6 +420,7 @@ class Simulation:
             "pressure": pressure,
             "id": ids,
         }
+        point_data.update(self.turbulence.point_fields(n))
         wanted = self.scene.output.fields
         if wanted:
             point_data = {k: v for k, v in point_data.items() if k in wanted}

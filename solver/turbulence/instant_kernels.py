@@ -1,0 +1,240 @@
+"""Large-scale vorticity with instant kernels (Sections 4.2-4.3).
+
+Once per frame (``regenerate_every``), kernels of radius h_L are generated in the
+voxels that hold fluid by parallel Poisson-disk sampling (:mod:`.poisson_disk`),
+with the user-given minimum distance. Every step:
+
+    u_L,k   = sum_j w_kj u_j / sum_j w_kj,  rho_L,k likewise,  w_kj = W(|X_k - x_j|, h_L)   (weighted averages, Sec. 4.2)
+    V_L,k   = 1 / sum_l W(X_k - X_l, h_L),  m_L,k = rho_L,k V_L,k                             (kernel volume / mass)
+    omega_k = -rho_k sum_l m_l (u_k / rho_k^2 + u_l / rho_l^2) x grad W_kl                      (Eq. 5, symmetric form of Price 2009)
+    eta_k   = sum_l V_l (|omega_l| - |omega_k|) grad W_kl,  N_k = eta_k / |eta_k|                (Eq. 6)
+and back to each particle by Shepard interpolation over the kernels within h_L:
+    omega_i^L = sum_k W_ik omega_k / sum_k W_ik,   N_i^L = sum_k W_ik N_k / |...|
+The particle then carries omega^L through Eq. 12 like the other scales, and its
+large-scale force is k_L epsilon (N_i^L x omega_i^L).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from ..kernels import cubic_grad_w, cubic_w
+from ..model import SphParams
+from ..neighbors import image_active, image_offset
+from .poisson_disk import PoissonDiskSampler
+
+
+@wp.kernel
+def kernel_averages(
+    particle_grid: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    vel: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    centers: wp.array(dtype=wp.vec3),
+    p: SphParams,
+    use_images: int,
+    h_large: float,
+    u_large: wp.array(dtype=wp.vec3),
+    rho_large: wp.array(dtype=float),
+):
+    k = wp.tid()
+    c = centers[k]
+    su = wp.vec3(0.0)
+    sr = float(0.0)
+    sw = float(0.0)
+    shifts = int(1)
+    if use_images != 0:
+        shifts = 27
+    for s in range(shifts):
+        if image_active(s, c, h_large, p):
+            q = c + image_offset(s, p)
+            for j in wp.hash_grid_query(particle_grid, q, h_large):
+                w = cubic_w(wp.length(q - x[j]), h_large)
+                su += w * vel[j]
+                sr += w * rho[j]
+                sw += w
+    if sw > 0.0:
+        u_large[k] = su / sw
+        rho_large[k] = sr / sw
+    else:
+        u_large[k] = wp.vec3(0.0)
+        rho_large[k] = p.rest_density
+
+
+@wp.kernel
+def kernel_volumes(
+    kernel_grid: wp.uint64,
+    centers: wp.array(dtype=wp.vec3),
+    p: SphParams,
+    use_images: int,
+    h_large: float,
+    volume: wp.array(dtype=float),
+):
+    k = wp.tid()
+    c = centers[k]
+    s_w = float(0.0)
+    shifts = int(1)
+    if use_images != 0:
+        shifts = 27
+    for s in range(shifts):
+        if image_active(s, c, h_large, p):
+            q = c + image_offset(s, p)
+            for l in wp.hash_grid_query(kernel_grid, q, h_large):
+                s_w += cubic_w(wp.length(q - centers[l]), h_large)
+    volume[k] = 1.0 / s_w
+
+
+@wp.kernel
+def kernel_vorticity(
+    kernel_grid: wp.uint64,
+    centers: wp.array(dtype=wp.vec3),
+    u_large: wp.array(dtype=wp.vec3),
+    rho_large: wp.array(dtype=float),
+    volume: wp.array(dtype=float),
+    p: SphParams,
+    use_images: int,
+    h_large: float,
+    omega: wp.array(dtype=wp.vec3),
+):
+    """Eq. 5: omega_k = -rho_k sum_l m_l (u_k/rho_k^2 + u_l/rho_l^2) x grad W_kl."""
+    k = wp.tid()
+    c = centers[k]
+    rk = rho_large[k]
+    uk = u_large[k] / (rk * rk)
+    w = wp.vec3(0.0)
+    shifts = int(1)
+    if use_images != 0:
+        shifts = 27
+    for s in range(shifts):
+        if image_active(s, c, h_large, p):
+            q = c + image_offset(s, p)
+            for l in wp.hash_grid_query(kernel_grid, q, h_large):
+                if l != k or s != 0:
+                    rl = rho_large[l]
+                    ml = rl * volume[l]
+                    w -= ml * wp.cross(uk + u_large[l] / (rl * rl), cubic_grad_w(q - centers[l], h_large))
+    omega[k] = rk * w
+
+
+@wp.kernel
+def kernel_direction(
+    kernel_grid: wp.uint64,
+    centers: wp.array(dtype=wp.vec3),
+    omega: wp.array(dtype=wp.vec3),
+    volume: wp.array(dtype=float),
+    p: SphParams,
+    use_images: int,
+    h_large: float,
+    direction: wp.array(dtype=wp.vec3),
+):
+    """eta_k = sum_l V_l (|omega_l| - |omega_k|) grad W_kl, normalised (Eq. 6)."""
+    k = wp.tid()
+    c = centers[k]
+    mk = wp.length(omega[k])
+    eta = wp.vec3(0.0)
+    shifts = int(1)
+    if use_images != 0:
+        shifts = 27
+    for s in range(shifts):
+        if image_active(s, c, h_large, p):
+            q = c + image_offset(s, p)
+            for l in wp.hash_grid_query(kernel_grid, q, h_large):
+                eta += (volume[l] * (wp.length(omega[l]) - mk)) * cubic_grad_w(q - centers[l], h_large)
+    le = wp.length(eta)
+    if le > 1.0e-12:
+        eta = eta / le
+    direction[k] = eta
+
+
+@wp.kernel
+def kernels_to_particles(
+    kernel_grid: wp.uint64,
+    centers: wp.array(dtype=wp.vec3),
+    omega_k: wp.array(dtype=wp.vec3),
+    direction_k: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    p: SphParams,
+    use_images: int,
+    h_large: float,
+    omega: wp.array(dtype=wp.vec3),
+    direction: wp.array(dtype=wp.vec3),
+):
+    """Shepard interpolation of kernel vorticity and confinement direction to particle i."""
+    i = wp.tid()
+    xi = x[i]
+    so = wp.vec3(0.0)
+    sn = wp.vec3(0.0)
+    sw = float(0.0)
+    shifts = int(1)
+    if use_images != 0:
+        shifts = 27
+    for s in range(shifts):
+        if image_active(s, xi, h_large, p):
+            q = xi + image_offset(s, p)
+            for k in wp.hash_grid_query(kernel_grid, q, h_large):
+                w = cubic_w(wp.length(q - centers[k]), h_large)
+                so += w * omega_k[k]
+                sn += w * direction_k[k]
+                sw += w
+    if sw > 0.0:
+        omega[i] = so / sw
+        direction[i] = sn / sw
+    else:
+        omega[i] = wp.vec3(0.0)
+        direction[i] = wp.vec3(0.0)
+
+
+class InstantKernels:
+    """Instant kernels of one run: generation (per frame) and the large-scale vorticity (per step)."""
+
+    def __init__(self, *, params: SphParams, model, settings, capacity: int, periodic: bool, device):
+        self.params = params
+        self.device = device
+        self.radius = settings.kernel_radius_factor * model.support
+        self.min_distance = settings.kernel_spacing_factor * self.radius
+        self.use_images = 1 if periodic else 0
+        lo, hi = np.asarray(model.domain_lo), np.asarray(model.domain_hi)
+        cell = self.min_distance / np.sqrt(3.0)
+        cells = np.prod(np.ceil((hi - lo) / cell))
+        self.capacity = int(max(16, min(capacity, cells)))
+        self.sampler = PoissonDiskSampler(
+            lo=tuple(lo), hi=tuple(hi), min_distance=self.min_distance, voxel_size=model.support, capacity=self.capacity, device=device
+        )
+        self.grid = wp.HashGrid(64, 64, 64, device=device)
+        self.grid.reserve(self.capacity)
+        self.u = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
+        self.rho = wp.zeros(self.capacity, dtype=float, device=device)
+        self.volume = wp.zeros(self.capacity, dtype=float, device=device)
+        self.omega = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
+        self.direction = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
+        self.count = 0
+        self.generations = 0
+
+    def regenerate(self, x: wp.array, n: int, seed: int) -> None:
+        """New kernels in the occupied voxels (one host read of the kernel count per call)."""
+        self.sampler.sample(x, n, seed=seed)
+        self.count = int(self.sampler.count.numpy()[0])
+        self.generations += 1
+        if self.count == 0:
+            return
+        centers = self.sampler.samples
+        self.grid.build(centers[: self.count], self.radius)
+        wp.launch(kernel_volumes, dim=self.count, inputs=[self.grid.id, centers, self.params, self.use_images, self.radius, self.volume], device=self.device)
+
+    def compute(self, particle_grid_id, x, vel, rho, n: int, omega_out, direction_out) -> None:
+        """Per step: u_L, rho_L from the particles, omega_L (Eq. 5), N_L, and both back to the particles."""
+        if self.count == 0:
+            omega_out.zero_()
+            direction_out.zero_()
+            return
+        c = self.sampler.samples
+        k = self.count
+        p, im, r = self.params, self.use_images, self.radius
+        wp.launch(kernel_averages, dim=k, inputs=[particle_grid_id, x, vel, rho, c, p, im, r, self.u, self.rho], device=self.device)
+        wp.launch(kernel_vorticity, dim=k, inputs=[self.grid.id, c, self.u, self.rho, self.volume, p, im, r, self.omega], device=self.device)
+        wp.launch(kernel_direction, dim=k, inputs=[self.grid.id, c, self.omega, self.volume, p, im, r, self.direction], device=self.device)
+        wp.launch(kernels_to_particles, dim=n, inputs=[self.grid.id, c, self.omega, self.direction, x, p, im, r, omega_out, direction_out], device=self.device)
+
+    def centers_numpy(self) -> np.ndarray:
+        return self.sampler.samples.numpy()[: self.count].copy()

@@ -1,0 +1,237 @@
+"""Particle vorticity at the normal and small scales, its evolution (Eq. 12) and confinement (Eq. 6).
+
+Normal scale (Eq. 3, written in the volume-weighted difference form that is exact
+for a rigid rotation on any particle distribution):
+    omega_i^N = sum_j (m / rho_j) (u_i - u_j) x grad W_ij
+Small scale, the SSV model (Section 4.5, Algorithm 1, Eqs. 8-11), with the
+resolved SPH velocity u split as u = u_bar + u' by the low-pass filter of Eq. 10:
+    u_bar_i = (1 - alpha) u_i + alpha sum_j u_j S_ij(h_e) / sum_j S_ij(h_e)
+    tau_i = filter(u u^T)_i - u_bar_i u_bar_i^T            (Eq. 9, Algorithm 1 steps 1-2)
+    f_i^sgs = div tau_i   (row-wise divergence, Appendix A, Eq. 13)
+    omega_i^S = |div tau_i| (curl u')_i                       (Eq. 11)
+Evolution of the carried vorticity w of each scale (Eq. 12):
+    dw/dt = nu lap(w) + T,   T = source_rate (omega_computed - w),   then w *= exp(-attenuation dt)
+Confinement (Eq. 6, Steinhoff & Underhill 1994):
+    eta_i = sum_j (m / rho_j) (|w_j| - |w_i|) grad W_ij,   N_i = eta_i / |eta_i|,   f_i = k epsilon (N_i x w_i)
+"""
+
+import warp as wp
+
+from ..kernels import cubic_grad_w, filter_s
+from ..model import SphParams
+from ..neighbors import NeighborList, image_active, image_offset, pair_vector
+
+
+@wp.kernel
+def sph_curl(
+    x: wp.array(dtype=wp.vec3),
+    vel: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    fluid: NeighborList,
+    p: SphParams,
+    omega: wp.array(dtype=wp.vec3),
+):
+    """omega_i = sum_j (m/rho_j) (u_i - u_j) x grad W_ij (Eq. 3)."""
+    i = wp.tid()
+    xi = x[i]
+    ui = vel[i]
+    w = wp.vec3(0.0)
+    base = i * fluid.max_count
+    for k in range(fluid.count[i]):
+        j = fluid.index[base + k]
+        if j != i:
+            g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+            w += (p.mass / rho[j]) * wp.cross(ui - vel[j], g)
+    omega[i] = w
+
+
+@wp.kernel
+def ssv_filter_velocity(
+    grid: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    vel: wp.array(dtype=wp.vec3),
+    p: SphParams,
+    use_images: int,
+    filter_radius: float,
+    alpha: float,
+    u_bar: wp.array(dtype=wp.vec3),
+    u_prime: wp.array(dtype=wp.vec3),
+    tau: wp.array(dtype=wp.mat33),
+):
+    """Algorithm 1, step 1: u_bar (Eq. 10), u' = u - u_bar, and the unfiltered product u u^T."""
+    i = wp.tid()
+    xi = x[i]
+    ui = vel[i]
+    acc = wp.vec3(0.0)
+    ws = float(0.0)
+    shifts = int(1)
+    if use_images != 0:
+        shifts = 27
+    for s in range(shifts):
+        if image_active(s, xi, filter_radius, p):
+            q = xi + image_offset(s, p)
+            for j in wp.hash_grid_query(grid, q, filter_radius):
+                sw = filter_s(wp.length(q - x[j]), filter_radius)
+                acc += sw * vel[j]
+                ws += sw
+    ub = ui
+    if ws > 0.0:
+        ub = (1.0 - alpha) * ui + alpha * (acc / ws)
+    u_bar[i] = ub
+    u_prime[i] = ui - ub
+    tau[i] = wp.outer(ui, ui)
+
+
+@wp.kernel
+def ssv_subgrid_tensor(
+    grid: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    uu: wp.array(dtype=wp.mat33),
+    u_bar: wp.array(dtype=wp.vec3),
+    p: SphParams,
+    use_images: int,
+    filter_radius: float,
+    alpha: float,
+    tau: wp.array(dtype=wp.mat33),
+):
+    """Algorithm 1, step 2: tau_i = filter(u u^T)_i - u_bar_i u_bar_i^T (the same low-pass filter)."""
+    i = wp.tid()
+    xi = x[i]
+    acc = wp.mat33(0.0)
+    ws = float(0.0)
+    shifts = int(1)
+    if use_images != 0:
+        shifts = 27
+    for s in range(shifts):
+        if image_active(s, xi, filter_radius, p):
+            q = xi + image_offset(s, p)
+            for j in wp.hash_grid_query(grid, q, filter_radius):
+                sw = filter_s(wp.length(q - x[j]), filter_radius)
+                acc += sw * uu[j]
+                ws += sw
+    f = uu[i]
+    if ws > 0.0:
+        f = (1.0 - alpha) * uu[i] + alpha * (acc / ws)
+    ub = u_bar[i]
+    tau[i] = f - wp.outer(ub, ub)
+
+
+@wp.kernel
+def ssv_vorticity(
+    x: wp.array(dtype=wp.vec3),
+    tau: wp.array(dtype=wp.mat33),
+    u_prime: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    fluid: NeighborList,
+    p: SphParams,
+    force_sgs: wp.array(dtype=wp.vec3),
+    omega: wp.array(dtype=wp.vec3),
+):
+    """f^sgs = div tau (Eq. 13) and omega^S = |div tau| curl u' (Eq. 11)."""
+    i = wp.tid()
+    xi = x[i]
+    ti = tau[i]
+    upi = u_prime[i]
+    div = wp.vec3(0.0)
+    curl = wp.vec3(0.0)
+    base = i * fluid.max_count
+    for k in range(fluid.count[i]):
+        j = fluid.index[base + k]
+        if j != i:
+            g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+            vol = p.mass / rho[j]
+            div += vol * ((tau[j] - ti) * g)
+            curl += vol * wp.cross(upi - u_prime[j], g)
+    force_sgs[i] = div
+    omega[i] = wp.length(div) * curl
+
+
+@wp.kernel
+def evolve_vorticity(
+    x: wp.array(dtype=wp.vec3),
+    omega_computed: wp.array(dtype=wp.vec3),
+    carried_in: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    fluid: NeighborList,
+    p: SphParams,
+    nu: float,
+    dt: wp.array(dtype=float),
+    source_rate: float,
+    attenuation: float,
+    carried_out: wp.array(dtype=wp.vec3),
+):
+    """One explicit step of Eq. 12 for the carried vorticity w (diffusion only when nu > 0)."""
+    i = wp.tid()
+    h = dt[0]
+    wi = carried_in[i]
+    lap = wp.vec3(0.0)
+    if nu > 0.0:
+        xi = x[i]
+        eps = 0.01 * p.support * p.support
+        base = i * fluid.max_count
+        for k in range(fluid.count[i]):
+            j = fluid.index[base + k]
+            if j != i:
+                d = pair_vector(xi, x[j], p)
+                g = cubic_grad_w(d, p.support)
+                lap += (2.0 * p.mass / rho[j] * wp.dot(d, g) / (wp.dot(d, d) + eps)) * (wi - carried_in[j])
+    relax = wp.min(source_rate * h, 1.0)
+    w = wi + h * nu * lap + relax * (omega_computed[i] - wi)
+    carried_out[i] = w * wp.exp(-attenuation * h)
+
+
+@wp.kernel
+def confinement_force(
+    x: wp.array(dtype=wp.vec3),
+    omega: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    fluid: NeighborList,
+    p: SphParams,
+    strength: float,
+    accel: wp.array(dtype=wp.vec3),
+):
+    """accel_i += k epsilon (N_i x omega_i), N = grad|omega| / |grad|omega|| (Eq. 6)."""
+    i = wp.tid()
+    xi = x[i]
+    wi = omega[i]
+    mi = wp.length(wi)
+    eta = wp.vec3(0.0)
+    base = i * fluid.max_count
+    for k in range(fluid.count[i]):
+        j = fluid.index[base + k]
+        if j != i:
+            g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+            eta += (p.mass / rho[j] * (wp.length(omega[j]) - mi)) * g
+    le = wp.length(eta)
+    if le > 1.0e-12:
+        accel[i] = accel[i] + strength * wp.cross(eta / le, wi)
+
+
+@wp.kernel
+def confinement_from_direction(
+    direction: wp.array(dtype=wp.vec3),
+    omega: wp.array(dtype=wp.vec3),
+    strength: float,
+    accel: wp.array(dtype=wp.vec3),
+):
+    """accel_i += k epsilon (N_i x omega_i) with N_i given (large scale: interpolated from instant kernels)."""
+    i = wp.tid()
+    n = direction[i]
+    ln = wp.length(n)
+    if ln > 1.0e-12:
+        accel[i] = accel[i] + strength * wp.cross(n / ln, omega[i])
+
+
+@wp.kernel
+def apply_external_force(
+    v_half: wp.array(dtype=wp.vec3),
+    accel: wp.array(dtype=wp.vec3),
+    accel_ext: wp.array(dtype=wp.vec3),
+    dt: wp.array(dtype=float),
+):
+    """u_{t+1/2} += dt f_ext; a_t += f_ext (so the next Hermite step sees the full acceleration)."""
+    i = wp.tid()
+    f = accel_ext[i]
+    v_half[i] = v_half[i] + dt[0] * f
+    accel[i] = accel[i] + f
+    accel_ext[i] = wp.vec3(0.0)
