@@ -87,6 +87,7 @@ class Particles:
 
     def __post_init__(self):
         _check(_finite(self.spacing) and self.spacing > 0, "spacing", f"must be a positive length in metres, got {self.spacing}")
+        _check(self.spacing >= 1e-5, "spacing", f"must be at least 1e-5 m (10 micrometres), got {self.spacing}")
         _check(1.5 <= self.support_factor <= 3.0, "support_factor", f"must be in [1.5, 3], got {self.support_factor}")
 
     @property
@@ -359,6 +360,7 @@ class Scene:
     def __post_init__(self):
         _check(bool(self.name.strip()), "name", "must not be empty")
         _check(all(c.isalnum() or c in "-_." for c in self.name), "name", f"may hold letters, digits, '-', '_', '.' only, got {self.name!r}")
+        _check(any(c.isalnum() for c in self.name), "name", f"must contain a letter or digit, got {self.name!r}")
         _check(len(self.fluid_blocks) > 0, "fluid_blocks", "the scene has no fluid: add at least one [[fluid_blocks]]")
         lo, hi = self.domain.lo, self.domain.hi
         d = self.particles.spacing
@@ -382,7 +384,11 @@ class Scene:
         for i, ob in enumerate(self.obstacles):
             if ob.shape == "mesh":
                 path = Path(self.source_dir) / ob.file
-                _check(path.is_file(), f"obstacles.{i}.file", f"mesh file not found: {path}")
+                try:
+                    found = path.is_file()
+                except (OSError, ValueError) as err:
+                    raise SceneError(f"obstacles.{i}.file", f"cannot use mesh file name {str(path)[:80]!r}...: {err}") from None
+                _check(found, f"obstacles.{i}.file", f"mesh file not found: {path}")
 
     @property
     def run_directory(self) -> str:
@@ -445,9 +451,13 @@ def _convert(tp, value, path: str):
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SceneError(path, f"expected a number, got {_describe(value)}")
-        if not math.isfinite(value):
+        try:
+            number = float(value)
+        except OverflowError:
+            raise SceneError(path, "expected a finite number, got an integer too large for a float") from None
+        if not math.isfinite(number):
             raise SceneError(path, f"expected a finite number, got {value}")
-        return float(value)
+        return number
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():

@@ -367,9 +367,9 @@ class Simulation:
             guard += 1
             if guard % 64 == 0:
                 self._check_health()
+        self._check_health()
         self.frame_index += 1
         self.stats.wall_seconds += time.perf_counter() - t0
-        self._check_health()
 
     def _check_health(self) -> None:
         flags = self.state.flags.numpy()
@@ -388,6 +388,9 @@ class Simulation:
         flags = np.array(flags).copy()
         if flags[FLAG_OUTSIDE]:
             flags[FLAG_OUTSIDE] = max(int(outside.sum()), 1)
+        if flags[FLAG_NONFINITE]:
+            u = self.state.v_half.numpy()[: self.state.count]
+            flags[FLAG_NONFINITE] = max(int((~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1)).sum()), 1)
         if 0 <= bad < self.state.count:
             xb = x[bad]
             where = f" (particle {int(self.state.ids.numpy()[bad])} at ({xb[0]:.4g}, {xb[1]:.4g}, {xb[2]:.4g}) m)"

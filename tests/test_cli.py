@@ -603,7 +603,6 @@ def test_fuzz_cli_never_prints_a_traceback(fuzz_dir, mutation):
 
 # --------------------------------------------------------------------------- loader bugs found by fuzzing
 
-@pytest.mark.xfail(strict=True, reason="solver/scene.py _convert: math.isfinite(int) overflows for integers beyond float range")
 def test_scene_loader_huge_integer_for_a_number(tmp_path):
     from solver.scene import SceneError, load_scene
 
@@ -612,7 +611,6 @@ def test_scene_loader_huge_integer_for_a_number(tmp_path):
         load_scene(scene)
 
 
-@pytest.mark.xfail(strict=True, reason="solver/scene.py Scene.__post_init__: Path.is_file() raises OSError (ENAMETOOLONG) for a long mesh file name")
 def test_scene_loader_overlong_mesh_file_name(tmp_path):
     from solver.scene import SceneError, load_scene
 
@@ -621,7 +619,6 @@ def test_scene_loader_overlong_mesh_file_name(tmp_path):
         load_scene(scene)
 
 
-@pytest.mark.xfail(strict=True, reason="solver/scene.py periodic check: round(L / spacing) overflows for a subnormal spacing")
 def test_scene_loader_subnormal_spacing_with_periodic_axis(tmp_path):
     from solver.scene import SceneError, load_scene
 

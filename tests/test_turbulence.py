@@ -1,0 +1,118 @@
+"""The paper's turbulence terms: operators against known answers, switches, and stable runs."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+from solver.scene import load_scene
+from solver.simulation import Simulation
+from solver.turbulence.hermite import HERMITE_BASIS, hermite_weights
+from validation_cases import SCENES
+
+
+def test_hermite_basis_at_half_step():
+    # Eq. 14-17 at r = 1/2: u_t = (u- + u+)/2 + dt (a_{t-1} - a_t)/8
+    assert np.allclose(hermite_weights(0.5), [0.5, 0.5, 0.125, -0.125])
+    assert np.allclose(hermite_weights(0.0), [1, 0, 0, 0]) and np.allclose(hermite_weights(1.0), [0, 1, 0, 0])
+    assert HERMITE_BASIS.shape == (4, 4)
+
+
+def _lattice_scene(extra=()):
+    # a periodic block at rest, so the operators see a full, regular neighbourhood
+    return load_scene(
+        SCENES / "taylor_green_2d.toml",
+        ["particles.spacing=0.05", "domain.hi=[1.0,1.0,0.5]", "fluid_blocks.0.hi=[1.0,1.0,0.5]", "initial_flow.amplitude=0.0", *extra],
+    )
+
+
+def _set_velocity(sim, fn):
+    x = sim.state.x.numpy()[: sim.state.count].astype(np.float64)
+    u = fn(x).astype(np.float32)
+    sim.state.u.assign(np.concatenate([u, np.zeros((sim.state.capacity - len(u), 3), np.float32)]))
+    return x, u
+
+
+def test_sph_curl_of_a_shear_flow_is_exact():
+    # u = (S sin(2 pi y), 0, 0): omega_z = -2 pi S cos(2 pi y); interior particles, periodic box
+    from solver.turbulence.vorticity import sph_curl
+
+    sim = Simulation(_lattice_scene(), device="cpu")
+    sim._neighbors()
+    sim._density()
+    S = 1.0
+    x, _ = _set_velocity(sim, lambda x: np.stack([S * np.sin(2 * np.pi * x[:, 1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1))
+    omega = wp.zeros(sim.state.capacity, dtype=wp.vec3, device="cpu")
+    wp.launch(sph_curl, dim=sim.state.count, inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, sim.params, omega], device="cpu")
+    w = omega.numpy()[: sim.state.count]
+    exact = -2 * np.pi * S * np.cos(2 * np.pi * x[:, 1])
+    err = np.abs(w[:, 2] - exact).max() / (2 * np.pi * S)
+    print("curl max relative error", err)
+    assert err < 0.05  # kernel smoothing of a wave 20 spacings long
+    assert np.abs(w[:, :2]).max() < 1e-3
+
+
+def test_ssv_vanishes_for_uniform_flow_and_not_for_a_shear():
+    from solver.turbulence.vorticity import ssv_filter_velocity, ssv_subgrid_tensor, ssv_vorticity
+
+    sim = Simulation(_lattice_scene(), device="cpu")
+    sim._neighbors()
+    sim._density()
+    n, cap = sim.state.count, sim.state.capacity
+    arrays = {k: wp.zeros(cap, dtype=t, device="cpu") for k, t in [("ub", wp.vec3), ("up", wp.vec3), ("uu", wp.mat33), ("tau", wp.mat33), ("f", wp.vec3), ("w", wp.vec3)]}
+    he, alpha = 2 * sim.model.support, 0.4
+
+    def run():
+        grid, im = sim.fluid_nb.grid.id, sim.fluid_nb.use_images
+        wp.launch(ssv_filter_velocity, n, inputs=[grid, sim.state.x, sim.state.u, sim.params, im, he, alpha, arrays["ub"], arrays["up"], arrays["uu"]], device="cpu")
+        wp.launch(ssv_subgrid_tensor, n, inputs=[grid, sim.state.x, arrays["uu"], arrays["ub"], sim.params, im, he, alpha, arrays["tau"]], device="cpu")
+        wp.launch(ssv_vorticity, n, inputs=[sim.state.x, arrays["tau"], arrays["up"], sim.state.rho, sim.fluid_nb.lists, sim.params, arrays["f"], arrays["w"]], device="cpu")
+        return {k: v.numpy()[:n] for k, v in arrays.items()}
+
+    _set_velocity(sim, lambda x: np.tile([1.0, 0.5, 0.0], (len(x), 1)))
+    r = run()
+    assert np.abs(r["up"]).max() < 1e-5 and np.abs(r["tau"]).max() < 1e-4 and np.abs(r["w"]).max() < 1e-4
+    _set_velocity(sim, lambda x: np.stack([np.sin(4 * np.pi * x[:, 1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1))
+    r = run()
+    # the filter removes part of the short wave: u' is a fraction of u, tau_xy != 0, omega_S along z
+    assert 0.01 < np.abs(r["up"][:, 0]).max() < 0.5
+    assert np.abs(r["tau"][:, 0, 0]).max() > 1e-4
+    assert np.abs(r["w"][:, 2]).max() > 10 * np.abs(r["w"][:, :2]).max()
+
+
+def _run(overrides, frames=4):
+    sim = Simulation(load_scene(SCENES / "quick.toml", list(overrides)), device="cpu")
+    for _ in range(frames):
+        sim.advance_frame()
+    return sim, sim.frame()
+
+
+def test_all_terms_off_is_the_plain_step():
+    sim_a, fa = _run([])
+    sim_b, fb = _run(["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"])
+    assert [n for n, _ in sim_a.passes] == [n for n, _ in sim_b.passes]
+    assert np.array_equal(fa.positions, fb.positions) and np.array_equal(fa.point_data["velocity"], fb.point_data["velocity"])
+    assert not any(k.startswith("vorticity") for k in fa.point_data)
+
+
+@pytest.mark.parametrize(
+    "overrides, fields",
+    [
+        (["turbulence.hermite=true"], []),
+        (["turbulence.normal.k=1"], ["vorticity_normal"]),
+        (["turbulence.small.k=0.05"], ["vorticity_small"]),
+        (["turbulence.hermite=true", "turbulence.normal.k=1", "turbulence.small.k=0.05", "solver.method=wcsph"], ["vorticity_normal", "vorticity_small"]),
+    ],
+)
+def test_each_term_runs_stably_and_writes_its_field(overrides, fields):
+    sim_plain, f_plain = _run([])
+    sim, f = _run(overrides)
+    names = [n for n, _ in sim.passes]
+    for field in fields:
+        assert field in f.point_data and f"{field}_magnitude" in f.point_data
+        assert np.isfinite(f.point_data[field]).all() and f.point_data[f"{field}_magnitude"].max() > 0
+    if overrides == ["turbulence.hermite=true"]:
+        assert "velocity at t (Hermite)" in names and not any(n.startswith("vorticity") for n in names)
+    ke = lambda fr: float((fr.point_data["speed"] ** 2).sum())  # noqa: E731
+    # confinement adds energy, but a few percent, not an explosion
+    assert ke(f) < 1.5 * ke(f_plain)
+    assert f.point_data["speed"].max() < 10.0
