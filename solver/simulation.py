@@ -43,6 +43,27 @@ from .state import State
 
 
 
+def _inner_layer(shape, spacing: float):
+    """The same solid shrunk by one spacing: the second boundary layer of analytic obstacles.
+
+    Two layers keep fast particles from slipping through thin solids (one layer let
+    particles into a 2-spacing box and a small mesh cube). Meshes keep one layer.
+    """
+    d = spacing
+    if isinstance(shape, geometry.Box):
+        lo, hi = np.asarray(shape.lo) + d, np.asarray(shape.hi) - d
+        return geometry.Box(tuple(lo), tuple(hi)) if (hi - lo > 0.5 * d).all() else None
+    if isinstance(shape, geometry.Sphere):
+        return geometry.Sphere(shape.center, shape.radius - d) if shape.radius > 1.5 * d else None
+    if isinstance(shape, geometry.Cylinder):
+        if shape.radius > 1.5 * d and shape.height > 2.5 * d:
+            axis = np.asarray(shape.axis, dtype=float)
+            axis = axis / np.linalg.norm(axis)
+            return geometry.Cylinder(tuple(np.asarray(shape.base_center) + d * axis), tuple(axis), shape.radius - d, shape.height - 2 * d)
+        return None
+    return None
+
+
 class SimulationError(RuntimeError):
     """A run cannot go on; the message is one line saying what, where, when and what to change."""
 
@@ -218,6 +239,9 @@ class Simulation:
             parts.append(walls.sample_surface(d))
         for shape in self._obstacle_shapes():
             parts.append(shape.sample_surface(d))
+            inner = _inner_layer(shape, d)
+            if inner is not None:
+                parts.append(inner.sample_surface(d))
         parts = [p for p in parts if len(p)]
         return np.concatenate(parts) if parts else np.zeros((0, 3))
 

@@ -108,3 +108,57 @@ def test_scene_format_doc_is_current():
 
     doc = (SCENES.parent / "docs" / "scene_format.md").read_text()
     assert doc == render(), "regenerate: python -m pipelines.scene_docs > docs/scene_format.md"
+
+
+def test_obstacles_of_every_shape_hold_the_fluid_out(tmp_path):
+    import meshio
+
+    from solver import geometry
+
+    # a closed cube mesh (12 triangles) as an OBJ file beside the scene
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=float)
+    faces = [[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]]
+    meshio.write(tmp_path / "cube.obj", meshio.Mesh(v, [("triangle", np.array(faces))]))
+    text = BASE.replace("frames = 20", "frames = 6") + """
+[[obstacles]]
+shape = "sphere"
+center = [0.45, 0.08, 0.12]
+radius = 0.07
+
+[[obstacles]]
+shape = "cylinder"
+base = [0.62, 0.0, 0.06]
+axis = "y"
+radius = 0.03
+height = 0.3
+
+[[obstacles]]
+shape = "mesh"
+file = "cube.obj"
+scale = 0.08
+translate = [0.62, 0.0, 0.14]
+
+[[obstacles]]
+shape = "box"
+lo = [0.70, 0.0, 0.0]
+hi = [0.78, 0.08, 0.24]
+"""
+    scene = load_scene(_write(tmp_path, text))
+    sim = Simulation(scene, device="cpu")
+    shapes = sim._obstacle_shapes()
+    assert isinstance(shapes[2], geometry.TriangleMesh)
+    meshes = sim.obstacle_meshes()
+    assert len(meshes) == 4 and all(len(t) > 0 for _, _, t in meshes)
+    for _ in range(scene.output.frames):
+        sim.advance_frame()
+    f = sim.frame()
+    d = scene.particles.spacing
+    inside = [int(shape.contains(f.positions.astype(np.float64)).sum()) for shape in shapes]
+    print("fluid particles inside sphere, pole, mesh cube, box:", inside, "of", f.particle_count)
+    # analytic solids get two boundary layers: nothing gets in; a mesh has one layer: a few may
+    assert inside[0] == inside[1] == inside[3] == 0
+    assert inside[2] <= 0.002 * f.particle_count
+    sphere = shapes[0]
+    r = np.linalg.norm(f.positions - np.array(sphere.center), axis=1)
+    assert r.min() > sphere.radius - 0.5 * d
+    assert np.isfinite(f.point_data["velocity"]).all()
