@@ -225,6 +225,10 @@ class LargeScaleSettings(ScaleSettings):
     kernel_radius_factor: float = field(default=3.0, metadata=_doc("instant-kernel radius h_L = factor * H (H: SPH support); 1.5..8"))
     kernel_spacing_factor: float = field(default=0.6, metadata=_doc("Poisson-disk minimum distance between kernels = factor * h_L; 0.3..1"))
     regenerate_every: int = field(default=1, metadata=_doc("regenerate the instant kernels every this many frames (the paper: 1)"))
+    curl_form: Literal["symmetric", "difference"] = field(
+        default="symmetric",
+        metadata=_doc("'symmetric': Eq. 5 as the paper (Price 2009); 'difference': sum V_l (u_k - u_l) x grad W, exact for uniform flow on irregular kernels"),
+    )
 
     def __post_init__(self):
         super().__post_init__()

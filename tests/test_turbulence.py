@@ -116,3 +116,33 @@ def test_each_term_runs_stably_and_writes_its_field(overrides, fields):
     # confinement adds energy, but a few percent, not an explosion
     assert ke(f) < 1.5 * ke(f_plain)
     assert f.point_data["speed"].max() < 10.0
+
+
+@pytest.mark.parametrize("form, min_corr", [("symmetric", 0.75), ("difference", 0.9)])
+def test_instant_kernels_large_scale_vorticity_of_a_shear_wave(form, min_corr):
+    from solver.turbulence.instant_kernels import InstantKernels
+
+    scene = _lattice_scene(["particles.spacing=0.025", "domain.hi=[1.0,1.0,0.25]", "fluid_blocks.0.hi=[1.0,1.0,0.25]"])
+    sim = Simulation(scene, device="cpu")
+    sim._neighbors()
+    sim._density()
+    cfg = load_scene(SCENES / "quick.toml", ["turbulence.large.kernel_radius_factor=2.0", f"turbulence.large.curl_form={form}"]).turbulence.large
+    ik = InstantKernels(params=sim.params, model=sim.model, settings=cfg, capacity=sim.state.capacity, periodic=True, device="cpu")
+    ik.regenerate(sim.state.x, sim.state.count, seed=3)
+    centers = ik.centers_numpy()
+    # Poisson-disk kernels: the minimum distance holds, the fluid volume is covered
+    dist = np.linalg.norm(centers[:, None, :] - centers[None, :, :], axis=-1) + np.eye(len(centers)) * 1e9
+    assert dist.min() >= ik.min_distance * (1 - 1e-5)
+    assert len(centers) > 0.3 * 0.25 / ((ik.min_distance / 2) ** 3 * 4.19)
+    x, _ = _set_velocity(sim, lambda x: np.stack([np.sin(2 * np.pi * x[:, 1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1))
+    n = sim.state.count
+    omega = wp.zeros(sim.state.capacity, dtype=wp.vec3, device="cpu")
+    direction = wp.zeros(sim.state.capacity, dtype=wp.vec3, device="cpu")
+    ik.compute(sim.fluid_nb.grid.id, sim.state.x, sim.state.u, sim.state.rho, n, omega, direction)
+    w = omega.numpy()[:n]
+    exact = -2 * np.pi * np.cos(2 * np.pi * x[:, 1])
+    corr = np.corrcoef(w[:, 2], exact)[0, 1]
+    gain = np.polyfit(exact, w[:, 2], 1)[0]
+    print("kernels", len(centers), "corr", corr, "gain", gain)
+    assert corr > min_corr  # the large-scale curl follows the analytic vorticity (measured 0.81 symmetric, see docs/method.md)
+    assert 0.3 < gain < 1.1  # smoothed by the wide kernels, not amplified

@@ -95,9 +95,11 @@ def kernel_vorticity(
     p: SphParams,
     use_images: int,
     h_large: float,
+    symmetric: int,
     omega: wp.array(dtype=wp.vec3),
 ):
-    """Eq. 5: omega_k = -rho_k sum_l m_l (u_k/rho_k^2 + u_l/rho_l^2) x grad W_kl."""
+    """Eq. 5: omega_k = -rho_k sum_l m_l (u_k/rho_k^2 + u_l/rho_l^2) x grad W_kl (symmetric != 0),
+    else the difference form omega_k = sum_l V_l (u_k - u_l) x grad W_kl (zero for uniform flow on any sampling)."""
     k = wp.tid()
     c = centers[k]
     rk = rho_large[k]
@@ -111,10 +113,13 @@ def kernel_vorticity(
             q = c + image_offset(s, p)
             for l in wp.hash_grid_query(kernel_grid, q, h_large):
                 if l != k or s != 0:
-                    rl = rho_large[l]
-                    ml = rl * volume[l]
-                    w -= ml * wp.cross(uk + u_large[l] / (rl * rl), cubic_grad_w(q - centers[l], h_large))
-    omega[k] = rk * w
+                    g = cubic_grad_w(q - centers[l], h_large)
+                    if symmetric != 0:
+                        rl = rho_large[l]
+                        w -= (rk * rl * volume[l]) * wp.cross(uk + u_large[l] / (rl * rl), g)
+                    else:
+                        w += volume[l] * wp.cross(u_large[k] - u_large[l], g)
+    omega[k] = w
 
 
 @wp.kernel
@@ -194,6 +199,7 @@ class InstantKernels:
         self.radius = settings.kernel_radius_factor * model.support
         self.min_distance = settings.kernel_spacing_factor * self.radius
         self.use_images = 1 if periodic else 0
+        self.symmetric = 1 if settings.curl_form == "symmetric" else 0
         lo, hi = np.asarray(model.domain_lo), np.asarray(model.domain_hi)
         cell = self.min_distance / np.sqrt(3.0)
         cells = np.prod(np.ceil((hi - lo) / cell))
@@ -232,7 +238,7 @@ class InstantKernels:
         k = self.count
         p, im, r = self.params, self.use_images, self.radius
         wp.launch(kernel_averages, dim=k, inputs=[particle_grid_id, x, vel, rho, c, p, im, r, self.u, self.rho], device=self.device)
-        wp.launch(kernel_vorticity, dim=k, inputs=[self.grid.id, c, self.u, self.rho, self.volume, p, im, r, self.omega], device=self.device)
+        wp.launch(kernel_vorticity, dim=k, inputs=[self.grid.id, c, self.u, self.rho, self.volume, p, im, r, self.symmetric, self.omega], device=self.device)
         wp.launch(kernel_direction, dim=k, inputs=[self.grid.id, c, self.omega, self.volume, p, im, r, self.direction], device=self.device)
         wp.launch(kernels_to_particles, dim=n, inputs=[self.grid.id, c, self.omega, self.direction, x, p, im, r, omega_out, direction_out], device=self.device)
 
