@@ -258,8 +258,11 @@ def cmd_run(args) -> int:
     timings_path = out / "timings.csv"
     code = EXIT_OK
     writer = None
+    kernel_writer = None
     try:
         writer = FrameWriter(out, series_name=scene.name, compressor=scene.output.compressor)
+        if sim.writes_kernel_series:
+            kernel_writer = FrameWriter(out, series_name=f"{scene.name}_kernels", compressor=scene.output.compressor)
         meshes = sim.obstacle_meshes()
         if meshes:
             write_obstacles(out, meshes)
@@ -287,24 +290,31 @@ def cmd_run(args) -> int:
                 stats = sim.reset_stats()
                 frame = sim.frame()
                 writer.write(frame)
+                if kernel_writer is not None:
+                    kernel_writer.write(sim.kernel_frame())
                 last_good = frame.index
                 table.writerow([frame.index, f"{frame.time:.9g}", stats.steps, f"{stats.wall_seconds:.6f}", frame.particle_count, stats.pressure_iterations])
                 fh.flush()
                 progress.update(frame.index, frame.time, frame.particle_count, stats.steps, stats.wall_seconds)
         writer.close()
+        if kernel_writer is not None:
+            kernel_writer.close()
     except SimulationError as err:
         _close_quietly(writer)
+        _close_quietly(kernel_writer)
         progress.end_line()
         kept = f"frames 0..{last_good} are kept in {out}" if last_good >= 0 else f"no frame was written to {out}"
         print(f"turbsph: error: {_one_line(err)}; {kept}", file=sys.stderr)
         code = EXIT_UNSTABLE
     except (FrameWriteError, OSError) as err:
         _close_quietly(writer)
+        _close_quietly(kernel_writer)
         progress.end_line()
         print(f"turbsph: error: {_one_line(err)}", file=sys.stderr)
         code = EXIT_OUTPUT
     except BaseException as err:  # interrupted, or a bug: keep what was written, record the run, then report
         _close_quietly(writer)
+        _close_quietly(kernel_writer)
         progress.end_line()
         _write_run_record(out, scene, sim, device, EXIT_INTERRUPTED if isinstance(err, KeyboardInterrupt) else EXIT_INTERNAL, last_good)
         raise

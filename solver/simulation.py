@@ -462,6 +462,25 @@ class Simulation:
         }
         return Frame(index=self.frame_index, time=self.time, step=step, positions=x, point_data=point_data, field_data=field_data)
 
+    @property
+    def writes_kernel_series(self) -> bool:
+        """Whether the scene asks for the instant kernels as their own series (Figure 4)."""
+        return self.scene.turbulence.kernel_output and self.turbulence.kernels is not None
+
+    def kernel_frame(self) -> Frame:
+        """The instant kernels of the current frame: positions, u_L, rho_L, omega_L (Eq. 5)."""
+        ik = self.turbulence.kernels
+        k = ik.count
+        omega = ik.omega.numpy()[:k].copy()
+        point_data = {
+            "velocity": ik.u.numpy()[:k].copy(),
+            "density": ik.rho.numpy()[:k].copy(),
+            "vorticity_large": omega,
+            "vorticity_large_magnitude": np.linalg.norm(omega, axis=1).astype(np.float32),
+        }
+        field_data = {"scene": self.scene.name, "kernel_radius": ik.radius, "kernel_min_distance": ik.min_distance, "particles": self.state.count}
+        return Frame(index=self.frame_index, time=self.time, step=int(self.state.step_count.numpy()[0]), positions=ik.centers_numpy(), point_data=point_data, field_data=field_data)
+
     def reset_stats(self) -> StepStats:
         old, self.stats = self.stats, StepStats()
         return old

@@ -146,3 +146,26 @@ def test_instant_kernels_large_scale_vorticity_of_a_shear_wave(form, min_corr):
     print("kernels", len(centers), "corr", corr, "gain", gain)
     assert corr > min_corr  # the large-scale curl follows the analytic vorticity (measured 0.81 symmetric, see docs/method.md)
     assert 0.3 < gain < 1.1  # smoothed by the wide kernels, not amplified
+
+
+def test_cli_writes_vorticity_fields_and_the_kernel_series(tmp_path):
+    import subprocess
+    import sys
+
+    from vtk_io import read_series
+
+    repo = SCENES.parent
+    cmd = [sys.executable, "-m", "pipelines.cli", "run", str(SCENES / "quick.toml"), "--out", str(tmp_path / "run"), "--frames", "2", "--device", "cpu", "--quiet"]
+    cmd += ["--set", "turbulence.large.k=1", "--set", "turbulence.normal.k=1", "--set", "turbulence.small.k=0.05", "--set", "turbulence.kernel_output=true"]
+    proc = subprocess.run(cmd, cwd=repo, env={"PYTHONPATH": str(repo), "PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    main = read_series(tmp_path / "run" / "quick.pvd")
+    arrays = main.arrays(2)
+    for scale in ("large", "normal", "small"):
+        assert arrays[f"vorticity_{scale}"].shape == (3360, 3)
+        assert np.allclose(np.linalg.norm(arrays[f"vorticity_{scale}"], axis=1), arrays[f"vorticity_{scale}_magnitude"], rtol=1e-5, atol=1e-6)
+    kernels = read_series(tmp_path / "run" / "quick_kernels.pvd")
+    assert list(kernels.times) == list(main.times[1:])
+    k = kernels.arrays(1)
+    # the paper's Figure 4 ratio: ~45 particles per instant kernel (33,881 -> 759)
+    assert 20 < 3360 / len(k["points"]) < 100
