@@ -89,7 +89,9 @@ def drift(
         out = bool(False)
         for a in range(3):
             if p.periodic[a] == 0.0:
-                if xn[a] < p.domain_lo[a] - p.escape_margin or xn[a] > p.domain_hi[a] + p.escape_margin:
+                if xn[a] < p.domain_lo[a] - p.escape_margin and p.open_lo[a] == 0.0:
+                    out = True
+                if xn[a] > p.domain_hi[a] + p.escape_margin and p.open_hi[a] == 0.0:
                     out = True
         if out:
             wp.atomic_add(flags, FLAG_OUTSIDE, 1)

@@ -36,6 +36,8 @@ class SphParams:
     domain_size: wp.vec3  # [m]
     periodic: wp.vec3  # 1 on periodic axes, 0 elsewhere
     escape_margin: float  # distance beyond a wall face counted as "left the domain" [m]
+    open_lo: wp.vec3  # 1 where the lower face of an axis is an outflow
+    open_hi: wp.vec3  # 1 where the upper face of an axis is an outflow
     boundary_psi_scale: float  # calibration of Akinci's psi for a single wall layer (see Model)
     tensile_coeff: float  # Monaghan (2000) artificial-pressure factor eps for negative pressures
     tensile_w_ref: float  # W(d), the kernel at one particle spacing [1/m^3]
@@ -59,6 +61,8 @@ class Model:
     domain_lo: tuple
     domain_hi: tuple
     periodic: tuple
+    open_lo: tuple = (False, False, False)
+    open_hi: tuple = (False, False, False)
 
     @staticmethod
     def from_scene(scene: Scene) -> "Model":
@@ -87,6 +91,8 @@ class Model:
             domain_lo=tuple(scene.domain.lo),
             domain_hi=tuple(scene.domain.hi),
             periodic=scene.domain.periodic_mask(),
+            open_lo=scene.domain.open_mask()[0],
+            open_hi=scene.domain.open_mask()[1],
         )
 
     def params(self) -> SphParams:
@@ -103,6 +109,8 @@ class Model:
         p.domain_size = wp.vec3(*(h - l for h, l in zip(self.domain_hi, self.domain_lo)))
         p.periodic = wp.vec3(*(1.0 if f else 0.0 for f in self.periodic))
         p.escape_margin = 2.0 * self.support
+        p.open_lo = wp.vec3(*(1.0 if f else 0.0 for f in self.open_lo))
+        p.open_hi = wp.vec3(*(1.0 if f else 0.0 for f in self.open_hi))
         p.boundary_psi_scale = self.boundary_psi_scale
         p.tensile_coeff = self.tensile_coeff
         p.tensile_w_ref = float(cubic_w_np(np.array([self.spacing]), self.support)[0])
@@ -126,7 +134,11 @@ def expected_max_speed(scene: Scene) -> float:
         speed = max(speed, math.sqrt(sum(v * v for v in blk.velocity)))
     if scene.initial_flow is not None:
         speed = max(speed, abs(scene.initial_flow.amplitude))
-    return max(math.sqrt(2.0 * g * height), speed, 1e-3)
+    for em in scene.emitters:
+        top = sum(u * (c - l) for u, c, l in zip(up, em.center, lo)) + em.radius
+        height = max(height, top)
+        speed = max(speed, em.speed)
+    return max(math.sqrt(2.0 * g * height + speed * speed), 1e-3)
 
 
 def wall_psi_scale(spacing: float, support: float, layers: int = 2) -> float:

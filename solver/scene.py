@@ -61,16 +61,26 @@ class Domain:
         default=(), metadata=_doc("axes that wrap around (no walls there), e.g. ['z'] for a thin 2D slab")
     )
     walls: bool = field(default=True, metadata=_doc("sample the box's non-periodic faces as walls"))
-    open_top: bool = field(default=False, metadata=_doc("leave out the +y wall (particles leaving are an error)"))
+    open_top: bool = field(default=False, metadata=_doc("leave out the +y wall (same as open_faces = ['y+'])"))
+    open_faces: tuple[Literal["x-", "x+", "y-", "y+", "z-", "z+"], ...] = field(
+        default=(), metadata=_doc("faces with no wall: outflows; particles that cross one are removed at the next frame")
+    )
 
     def __post_init__(self):
         for a in range(3):
             _check(self.hi[a] > self.lo[a], "hi", f"must exceed lo on axis {AXES[a]} ({self.hi[a]} <= {self.lo[a]})")
         _check(len(set(self.periodic)) == len(self.periodic), "periodic", "lists an axis twice")
+        for face in self.open_faces:
+            _check(face[0] not in self.periodic, "open_faces", f"face {face} lies on a periodic axis")
 
     @property
     def size(self) -> Vec3:
         return tuple(h - l for h, l in zip(self.hi, self.lo))  # type: ignore[return-value]
+
+    def open_mask(self) -> tuple[tuple[bool, bool, bool], tuple[bool, bool, bool]]:
+        """(open lower faces, open upper faces) per axis."""
+        faces = set(self.open_faces) | ({"y+"} if self.open_top else set())
+        return tuple(f"{a}-" in faces for a in AXES), tuple(f"{a}+" in faces for a in AXES)  # type: ignore[return-value]
 
     def periodic_mask(self) -> tuple[bool, bool, bool]:
         return tuple(ax in self.periodic for ax in AXES)  # type: ignore[return-value]
@@ -81,6 +91,7 @@ class Particles:
     """Resolution of the discretisation."""
 
     spacing: float = field(metadata=_doc("initial particle spacing d [m], > 0"))
+    capacity: int = field(default=0, metadata=_doc("particle slots to allocate; 0: the initial fluid plus everything the emitters can emit"))
     support_factor: float = field(
         default=2.0, metadata=_doc("kernel support radius H = support_factor * spacing; 1.5..3")
     )
@@ -89,6 +100,7 @@ class Particles:
         _check(_finite(self.spacing) and self.spacing > 0, "spacing", f"must be a positive length in metres, got {self.spacing}")
         _check(self.spacing >= 1e-5, "spacing", f"must be at least 1e-5 m (10 micrometres), got {self.spacing}")
         _check(1.5 <= self.support_factor <= 3.0, "support_factor", f"must be in [1.5, 3], got {self.support_factor}")
+        _check(0 <= self.capacity <= 2**31 - 1, "capacity", f"must be in [0, 2^31), got {self.capacity}")
 
     @property
     def support_radius(self) -> float:
@@ -118,6 +130,30 @@ class FluidBlock:
     def __post_init__(self):
         for a in range(3):
             _check(self.hi[a] > self.lo[a], "hi", f"must exceed lo on axis {AXES[a]}")
+
+
+@dataclass(frozen=True)
+class Emitter:
+    """A disk (cylinder) source: lattice layers of particles shot along its axis (Section 5's water stream)."""
+
+    center: Vec3 = field(metadata=_doc("centre of the emitting disk [m]"))
+    direction: Vec3 = field(metadata=_doc("emission direction (normalised); the disk is normal to it"))
+    radius: float = field(metadata=_doc("disk radius [m], >= one spacing"))
+    speed: float = field(metadata=_doc("emission speed [m/s], > 0; the rate is speed x disk area / spacing^3 particles/s"))
+    start: float = field(default=0.0, metadata=_doc("emission start time [s]"))
+    stop: float = field(default=1.0e9, metadata=_doc("emission stop time [s]"))
+
+    def __post_init__(self):
+        n = math.sqrt(sum(c * c for c in self.direction))
+        _check(n > 0, "direction", "must be a non-zero vector")
+        _check(self.radius > 0, "radius", f"must be positive, got {self.radius}")
+        _check(self.speed > 0, "speed", f"must be positive, got {self.speed}")
+        _check(self.stop > self.start >= 0, "stop", "must exceed start (and start >= 0)")
+
+    @property
+    def unit_direction(self) -> Vec3:
+        n = math.sqrt(sum(c * c for c in self.direction))
+        return tuple(c / n for c in self.direction)  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -352,6 +388,7 @@ class Scene:
     description: str = field(default="", metadata=_doc("free text"))
     fluid: Fluid = field(default_factory=Fluid, metadata=_doc("fluid material"))
     fluid_blocks: tuple[FluidBlock, ...] = field(default=(), metadata=_doc("boxes of fluid ([[fluid_blocks]])"))
+    emitters: tuple[Emitter, ...] = field(default=(), metadata=_doc("particle sources ([[emitters]])"))
     initial_flow: Optional[InitialFlow] = field(default=None, metadata=_doc("analytic initial velocity"))
     gravity: Vec3 = field(default=(0.0, -9.81, 0.0), metadata=_doc("gravitational acceleration [m/s^2] (y is up)"))
     solver: SolverSettings = field(default_factory=SolverSettings, metadata=_doc("pressure solver and time step"))
@@ -365,7 +402,11 @@ class Scene:
         _check(bool(self.name.strip()), "name", "must not be empty")
         _check(all(c.isalnum() or c in "-_." for c in self.name), "name", f"may hold letters, digits, '-', '_', '.' only, got {self.name!r}")
         _check(any(c.isalnum() for c in self.name), "name", f"must contain a letter or digit, got {self.name!r}")
-        _check(len(self.fluid_blocks) > 0, "fluid_blocks", "the scene has no fluid: add at least one [[fluid_blocks]]")
+        _check(len(self.fluid_blocks) + len(self.emitters) > 0, "fluid_blocks", "the scene has no fluid: add a [[fluid_blocks]] or an [[emitters]] table")
+        for i, em in enumerate(self.emitters):
+            for a in range(3):
+                _check(self.domain.lo[a] <= em.center[a] <= self.domain.hi[a], f"emitters.{i}.center", f"lies outside the domain on axis {AXES[a]}")
+            _check(em.radius >= self.particles.spacing, f"emitters.{i}.radius", f"must be at least one spacing ({self.particles.spacing} m)")
         lo, hi = self.domain.lo, self.domain.hi
         d = self.particles.spacing
         for i, blk in enumerate(self.fluid_blocks):

@@ -39,6 +39,7 @@ from .neighbors import NeighborSearch
 from .pressure.pcisph import add_arrays, correct_pressure, predict_positions
 from .pressure.wcsph import tait_params, tait_pressure
 from .scene import Scene
+from .emitter import ParticleSources, required_capacity
 from .state import State
 
 
@@ -112,9 +113,11 @@ class Simulation:
         fluid_x, fluid_v = self._initial_fluid()
         self.boundary_x = self._boundary_particles()
         self.removed_overlaps = 0
-        n = len(fluid_x)
+        n0 = len(fluid_x)
+        n = required_capacity(scene, n0)
         self.state = State(n, self.device)
-        self.state.load(fluid_x, fluid_v, np.arange(n, dtype=np.int32))
+        self.state.load(fluid_x, fluid_v, np.arange(n0, dtype=np.int32))
+        self.sources = ParticleSources(scene, self.state, self.device)
 
         d = self.model.spacing
         sf3 = (scene.particles.support_factor / 2.0) ** 3
@@ -144,7 +147,7 @@ class Simulation:
                 clamp_negative=ws.clamp_negative_pressure,
             )
         else:
-            self.x_pred = wp.zeros(n, dtype=wp.vec3, device=self.device)
+            self.x_pred = wp.zeros(n, dtype=wp.vec3, device=self.device)  # n = capacity
             self.rho_pred = wp.zeros(n, dtype=float, device=self.device)
             self.accel_np = wp.zeros(n, dtype=wp.vec3, device=self.device)
             self.accel_p = wp.zeros(n, dtype=wp.vec3, device=self.device)
@@ -160,6 +163,7 @@ class Simulation:
         from .turbulence.method import TurbulenceMethod
 
         self.turbulence = TurbulenceMethod(self)
+        self.sources.extra_vec3 = self.turbulence.per_particle_arrays
         visc = 0 if self.turbulence.replaces_viscosity else int(TERM_VISCOSITY)
         self.terms_full = int(TERM_PRESSURE) | visc | int(TERM_GRAVITY)
         self.terms_nonpressure = visc | int(TERM_GRAVITY)
@@ -200,7 +204,7 @@ class Simulation:
             v = v.copy()
             v[:, 0] += -f.amplitude * np.cos(px) * np.sin(py)
             v[:, 1] += f.amplitude * np.sin(px) * np.cos(py)
-        if len(x) == 0:
+        if len(x) == 0 and not scene.emitters:
             raise SimulationError("the scene has no fluid particles left (all fluid blocks lie inside obstacles)")
         return x, v
 
@@ -236,7 +240,15 @@ class Simulation:
             lo = tuple(l if per else l - 0.5 * d for l, per in zip(scene.domain.lo, periodic))
             hi = tuple(h if per else h + 0.5 * d for h, per in zip(scene.domain.hi, periodic))
             walls = geometry.DomainWalls(lo, hi, open_top=scene.domain.open_top, periodic=periodic, layers=WALL_LAYERS)
-            parts.append(walls.sample_surface(d))
+            pts = walls.sample_surface(d)
+            open_lo, open_hi = scene.domain.open_mask()
+            keep = np.ones(len(pts), dtype=bool)
+            for a in range(3):  # outflow faces: no wall particles beyond the face plane
+                if open_lo[a]:
+                    keep &= pts[:, a] > scene.domain.lo[a] - 0.25 * d
+                if open_hi[a]:
+                    keep &= pts[:, a] < scene.domain.hi[a] + 0.25 * d
+            parts.append(pts[keep])
         for shape in self._obstacle_shapes():
             parts.append(shape.sample_surface(d))
             inner = _inner_layer(shape, d)
@@ -281,6 +293,8 @@ class Simulation:
 
     def _neighbors(self):
         s, n = self.state, self.state.count
+        if n == 0:
+            return
         xs = s.x[:n]
         self.fluid_nb.build_grid(xs)
         self.fluid_nb.query(s.x, s.x, n, self.params)
@@ -335,7 +349,7 @@ class Simulation:
             iterations = it + 1
             if iterations >= cfg.min_iterations:
                 es = self.error_stats.numpy()
-                mean_err, max_err = float(es[0]) / n, float(es[1])
+                mean_err, max_err = float(es[0]) / max(n, 1), float(es[1])
                 if mean_err < cfg.max_density_error:
                     break
         self._launch(add_arrays, n, [self.accel_np, self.accel_p, s.accel])
@@ -386,12 +400,20 @@ class Simulation:
         self.state.frame_end.assign(np.array([target], dtype=np.float64))
         self.turbulence.start_frame(self.frame_index)
         guard = 0
-        while self.time < target:
+        emitting = bool(self.sources.sources)
+        while True:
+            t = self.time
+            if t >= target:
+                break
+            if emitting:
+                self.sources.emit_due(t, self.model.rest_density)
             self.step()
             guard += 1
             if guard % 64 == 0:
                 self._check_health()
         self._check_health()
+        if self.sources.removes:
+            self.sources.remove_outflow(margin=self.model.support)
         self.frame_index += 1
         self.stats.wall_seconds += time.perf_counter() - t0
 
@@ -460,6 +482,8 @@ class Simulation:
             "particle_mass": self.model.mass,
             "dt": float(s.dt.numpy()[0]),
         }
+        if self.sources.active:
+            field_data.update({"emitted": self.sources.emitted, "removed": self.sources.removed, "capacity": s.capacity})
         return Frame(index=self.frame_index, time=self.time, step=step, positions=x, point_data=point_data, field_data=field_data)
 
     @property

@@ -162,6 +162,10 @@ class TurbulenceMethod:
         s = self.sim.state
         self._launch(apply_external_force, s.count, [s.v_half, s.accel, self.accel_ext, s.dt])
 
+    def per_particle_arrays(self) -> list:
+        """State this method carries between steps (compacted with the particles when some leave)."""
+        return [sc.carried for sc in self.scales.values()]
+
     # ------------------------------------------------------------------ frames
 
     def start_frame(self, frame_index: int) -> None:
