@@ -93,6 +93,30 @@ def emit_layer(
 
 
 @wp.kernel
+def enforce_nozzle(
+    x: wp.array(dtype=wp.vec3),
+    v_half: wp.array(dtype=wp.vec3),
+    center: wp.vec3,
+    direction: wp.vec3,
+    radius: float,
+    length: float,
+    velocity: wp.vec3,
+):
+    """Particles in the nozzle (the disk extruded ``length`` downstream) move at the emission velocity.
+
+    The first layers then leave the emitter exactly one spacing apart even when
+    the stream ahead pushes back (without it, the stream's pressure slowed the
+    last layers and new layers were placed into them).
+    """
+    i = wp.tid()
+    r = x[i] - center
+    s = wp.dot(r, direction)
+    if s > -0.5 * length and s < length:
+        if wp.length(r - s * direction) <= radius:
+            v_half[i] = velocity
+
+
+@wp.kernel
 def keep_mask(x: wp.array(dtype=wp.vec3), lo: wp.vec3, hi: wp.vec3, open_lo: wp.vec3, open_hi: wp.vec3, margin: float, keep: wp.array(dtype=wp.int32)):
     """keep = 0 for particles beyond an open face by more than ``margin``."""
     i = wp.tid()
@@ -202,6 +226,18 @@ class ParticleSources:
                 self.next_id += src.layer_count
                 self.emitted += src.layer_count
                 src.next_time += src.interval
+
+    def enforce_nozzles(self, nozzle_length: float) -> None:
+        """Hold the particles inside each emitter's nozzle at its velocity (a pass before drift)."""
+        s = self.state
+        for src in self.sources:
+            em = src.settings
+            wp.launch(
+                enforce_nozzle,
+                dim=s.count,
+                inputs=[s.x, s.v_half, wp.vec3(*em.center), wp.vec3(*em.unit_direction), em.radius + 0.25 * self.scene.particles.spacing, nozzle_length, wp.vec3(*src.velocity)],
+                device=self.device,
+            )
 
     def remove_outflow(self, margin: float) -> int:
         """Compact away particles beyond open faces (once per frame; one host read of the new count)."""

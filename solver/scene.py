@@ -198,11 +198,15 @@ class PCISPHSettings:
     max_density_error: float = field(
         default=0.01, metadata=_doc("target mean compression (rho*-rho0)/rho0 over compressed particles; 1e-4..0.1")
     )
+    max_peak_density_error: float = field(
+        default=0.05, metadata=_doc("and the largest single-particle compression must be below this (impacts of thin jets); >= max_density_error")
+    )
     min_iterations: int = field(default=3, metadata=_doc("iterations always run, >= 1"))
     max_iterations: int = field(default=50, metadata=_doc("iteration cap, >= min_iterations"))
 
     def __post_init__(self):
         _check(1e-5 <= self.max_density_error <= 0.2, "max_density_error", f"must be in [1e-5, 0.2], got {self.max_density_error}")
+        _check(self.max_peak_density_error >= self.max_density_error, "max_peak_density_error", "must be >= max_density_error")
         _check(self.min_iterations >= 1, "min_iterations", "must be >= 1")
         _check(self.max_iterations >= self.min_iterations, "max_iterations", "must be >= min_iterations")
 

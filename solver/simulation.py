@@ -278,6 +278,8 @@ class Simulation:
             passes += [("velocity at t", self._extrapolate), ("non-pressure forces", self._forces_nonpressure), ("pressure (PCISPH)", self._pcisph_solve)]
         passes += [("kick", self._kick)]
         passes += self.turbulence.passes()
+        if self.scene.emitters:
+            passes.append(("emitter nozzles", lambda: self.sources.enforce_nozzles(2.0 * self.model.support)))
         passes += [("drift", self._drift)]
         if self.scene.solver.particle_shifting > 0.0:
             self.shift = wp.zeros(self.state.capacity, dtype=wp.vec3, device=self.device)
@@ -350,7 +352,7 @@ class Simulation:
             if iterations >= cfg.min_iterations:
                 es = self.error_stats.numpy()
                 mean_err, max_err = float(es[0]) / max(n, 1), float(es[1])
-                if mean_err < cfg.max_density_error:
+                if mean_err < cfg.max_density_error and max_err < cfg.max_peak_density_error:
                     break
         self._launch(add_arrays, n, [self.accel_np, self.accel_p, s.accel])
         self.stats.pressure_iterations += iterations

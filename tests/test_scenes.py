@@ -1,0 +1,67 @@
+"""The paper's scenes: emitters, outflow, bounded particle counts, and the figure frames."""
+
+import math
+
+import numpy as np
+import pytest
+
+from solver.emitter import disk_lattice, emission_rate, emitted_by
+from solver.scene import load_scene
+from solver.simulation import Simulation
+from validation_cases import SCENES
+
+FIGURE_FRAMES = {"stream": [50, 77, 87, 100, 103, 117, 147, 150, 177], "dam_break": [50, 100, 150]}
+CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
+
+
+def test_disk_lattice_is_a_lattice_inside_the_disk():
+    d = 0.0125
+    pts = disk_lattice((1.0, 0.3, 0.4), (-1.0, 0.0, 0.0), 0.08, d)
+    assert np.allclose(pts[:, 0], 1.0)
+    r = np.linalg.norm(pts[:, 1:] - [0.3, 0.4], axis=1)
+    assert r.max() <= 0.08
+    dist = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(len(pts))
+    assert dist.min() == pytest.approx(d, rel=1e-9)
+    assert abs(len(pts) - math.pi * 0.08**2 / d**2) < 0.1 * len(pts)
+
+
+def test_stream_scene_matches_the_paper():
+    scene = load_scene(SCENES / "stream.toml")
+    em = scene.emitters[0]
+    t150 = 150 / scene.output.frame_rate
+    emitted = emitted_by(em, scene.particles.spacing, t150)
+    print("emitted by frame 150:", emitted, "rate", emission_rate(em, scene.particles.spacing))
+    assert 40_000 <= emitted <= 50_000  # the paper: about 45,000 particles at frame 150
+    assert scene.output.frames >= max(FIGURE_FRAMES["stream"])
+    assert [o.shape for o in scene.obstacles].count("cylinder") == 2 and [o.shape for o in scene.obstacles].count("sphere") == 1
+    dam = load_scene(SCENES / "dam_break.toml")
+    sim = Simulation(dam, device="cpu")
+    assert 23_000 <= sim.particle_count <= 25_000 and dam.output.frames >= 150
+
+
+@pytest.mark.parametrize("variant", ["method", "conventional"])
+def test_stream_emits_removes_and_keeps_the_count_bounded(variant):
+    over = ["particles.spacing=0.025", "output.frames=40"] + (CONVENTIONAL if variant == "conventional" else [])
+    scene = load_scene(SCENES / "stream.toml", over)
+    sim = Simulation(scene, device="cpu")
+    em = scene.emitters[0]
+    ids_seen = {}
+    counts = []
+    for _ in range(scene.output.frames):
+        sim.advance_frame()
+        f = sim.frame()
+        counts.append(f.particle_count)
+        # emitted minus removed equals present, and the emitted total follows the emission schedule
+        assert f.particle_count == sim.sources.emitted - sim.sources.removed
+        assert sim.sources.emitted == emitted_by(em, scene.particles.spacing, f.time - 1e-9) or sim.sources.emitted == emitted_by(em, scene.particles.spacing, f.time)
+        ids = f.point_data["id"]
+        assert len(np.unique(ids)) == len(ids)
+        # an id, once given, stays with its particle: positions move continuously
+        for i, x in zip(ids[::37], f.positions[::37]):
+            if i in ids_seen:
+                assert np.linalg.norm(x - ids_seen[i]) < 0.2
+            ids_seen[i] = x
+        assert np.isfinite(f.positions).all()
+    assert sim.sources.removed > 0  # water reached the outflow face
+    assert max(counts) < sim.state.capacity
+    assert counts[-1] < sim.sources.emitted
