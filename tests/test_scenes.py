@@ -65,3 +65,38 @@ def test_stream_emits_removes_and_keeps_the_count_bounded(variant):
     assert sim.sources.removed > 0  # water reached the outflow face
     assert max(counts) < sim.state.capacity
     assert counts[-1] < sim.sources.emitted
+
+
+def _cli_run(tmp_path, scene, *overrides):
+    import subprocess
+    import sys
+
+    repo = SCENES.parent
+    out = tmp_path / scene
+    cmd = [sys.executable, "-m", "pipelines.cli", "run", str(SCENES / f"{scene}.toml"), "--out", str(out), "--device", "cpu", "--quiet"]
+    for o in overrides:
+        cmd += ["--set", o]
+    proc = subprocess.run(cmd, cwd=repo, env={"PYTHONPATH": str(repo), "PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=900)
+    return proc, out
+
+
+@pytest.mark.parametrize("scene, spacing", [("stream", 0.025), ("dam_break", 0.05)])
+def test_scene_runs_to_its_last_figure_frame_at_reduced_resolution(tmp_path, scene, spacing):
+    import json
+
+    from vtk_io import read_series
+
+    last = max(FIGURE_FRAMES[scene])
+    proc, out = _cli_run(tmp_path, scene, f"particles.spacing={spacing}", f"output.frames={last}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    series = read_series(out / f"{scene}.pvd")
+    assert len(series) == last + 1
+    for f in FIGURE_FRAMES[scene]:
+        a = series.arrays(f)
+        assert np.isfinite(a["velocity"]).all() and "vorticity_normal_magnitude" in a
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["frames_written"] == last + 1
+    if scene == "stream":
+        fd = series.field_data(last)
+        assert fd["emitted"] - fd["removed"] == len(series.arrays(last)["points"])
+        assert fd["removed"] > 0
