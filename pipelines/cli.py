@@ -1,7 +1,13 @@
 """The ``turbsph`` command line.
 
-    turbsph run SCENE [--out DIR] [--device cpu|cuda] [--frames N] [--set key.path=value ...] [--overwrite] [--quiet]
+    turbsph run SCENE [--out DIR] [--device cpu|cuda] [--frames N] [--set key.path=value ...] [--overwrite] [--quiet] [--checkpoint-every N]
+    turbsph run --resume RUN_DIR [--device cpu|cuda] [--quiet] [--checkpoint-every N]
     turbsph --version
+
+A run writes ``RUN_DIR/checkpoint.npz`` every ``--checkpoint-every`` frames (and
+after its last frame); ``--resume`` continues a stopped or killed run from it
+with the scene stored there and rewrites the frames after it (same frames as an
+uninterrupted run: bit-identical on the CPU).
 
 Exit codes: 0 success; 1 internal error (a bug: the one-line message names the
 exception; set TURBSPH_DEBUG=1 for the traceback); 2 bad input (scene, options,
@@ -59,13 +65,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"turbsph {_version()}")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     run = sub.add_parser("run", help="simulate a scene and write a VTK series")
-    run.add_argument("scene", help="scene file (TOML), e.g. sample_scenes/dam_break.toml")
+    run.add_argument("scene", nargs="?", help="scene file (TOML), e.g. sample_scenes/dam_break.toml (none with --resume)")
     run.add_argument("--out", help="run folder (default: the scene's output.directory, else runs/<name>)")
     run.add_argument("--device", choices=["cpu", "cuda"], help="compute device (default: cuda when present)")
     run.add_argument("--frames", type=int, help="number of frames to simulate (overrides output.frames)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a scene key, e.g. --set particles.spacing=0.01")
     run.add_argument("--overwrite", action="store_true", help="replace an existing series in the run folder")
     run.add_argument("--quiet", action="store_true", help="no progress display")
+    run.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint (takes no SCENE, --out, --set, --frames)")
+    run.add_argument("--checkpoint-every", type=int, default=10, metavar="N", help="write RUN_DIR/checkpoint.npz every N frames (default 10; 0: never)")
     return parser
 
 
@@ -138,8 +146,9 @@ def _prepare_out_dir(path: Path, series_name: str, overwrite: bool) -> None:
 class Progress:
     """Frame, simulated time, particles, steps/s, particle-steps/s and ETA on stderr."""
 
-    def __init__(self, total_frames: int, quiet: bool):
+    def __init__(self, total_frames: int, quiet: bool, first_frame: int = 0):
         self.total = total_frames
+        self.first = first_frame  # frames before it were done by an earlier (resumed) run
         self.quiet = quiet
         self.tty = sys.stderr.isatty()
         self.t_start = time.perf_counter()
@@ -150,7 +159,7 @@ class Progress:
             return
         elapsed = time.perf_counter() - self.t_start
         rate = steps / seconds if seconds > 0 else 0.0
-        eta = elapsed / max(frame, 1) * (self.total - frame)
+        eta = elapsed / max(frame - self.first, 1) * (self.total - frame)
         line = (
             f"frame {frame}/{self.total}  t={sim_time:.4f} s  {particles:,} particles  "
             f"{rate:,.0f} steps/s  {rate * particles:.3g} particle-steps/s  ETA {_hms(eta)}"
@@ -224,47 +233,65 @@ def _resolve_device(requested: Optional[str]) -> str:
 def cmd_run(args) -> int:
     from solver.scene import SceneError, load_scene
 
-    overrides = list(args.overrides)
-    if args.frames is not None:
-        if args.frames < 0:
-            raise CliError(f"--frames must be >= 0, got {args.frames}")
-        overrides.append(f"output.frames={args.frames}")
-    try:
-        scene = load_scene(args.scene, overrides)
-    except SceneError as err:
-        raise CliError(f"{args.scene}: {err}") from None
-    except OSError as err:  # e.g. a mesh file name too long for the file system
-        raise CliError(f"{args.scene}: cannot read {err.filename or 'a file it names'}: {err.strerror or err}") from None
-    except Exception as err:  # the loader choked on this input: still bad input, still one line
-        raise CliError(f"{args.scene}: cannot load the scene ({type(err).__name__}: {err})") from None
+    every = args.checkpoint_every
+    if every < 0:
+        raise CliError(f"--checkpoint-every must be >= 0, got {every}")
+    ck = None
+    if args.resume is not None:
+        ck, scene, scene_file, overrides = _resume_point(args)
+    else:
+        if args.scene is None:
+            raise CliError("turbsph run: the following arguments are required: scene (or --resume RUN_DIR)")
+        scene_file = args.scene
+        overrides = list(args.overrides)
+        if args.frames is not None:
+            if args.frames < 0:
+                raise CliError(f"--frames must be >= 0, got {args.frames}")
+            overrides.append(f"output.frames={args.frames}")
+        try:
+            scene = load_scene(args.scene, overrides)
+        except SceneError as err:
+            raise CliError(f"{args.scene}: {err}") from None
+        except OSError as err:  # e.g. a mesh file name too long for the file system
+            raise CliError(f"{args.scene}: cannot read {err.filename or 'a file it names'}: {err.strerror or err}") from None
+        except Exception as err:  # the loader choked on this input: still bad input, still one line
+            raise CliError(f"{args.scene}: cannot load the scene ({type(err).__name__}: {err})") from None
 
     device = _resolve_device(args.device)
-    out = Path(args.out or scene.run_directory)
-    _prepare_out_dir(out, scene.name, args.overwrite)
+    if ck is None:
+        out = Path(args.out or scene.run_directory)
+        _prepare_out_dir(out, scene.name, args.overwrite)
+    else:
+        out = Path(args.resume)
 
+    from solver.checkpoint import CheckpointError, restore_simulation, write_checkpoint
     from solver.geometry import GeometryError
     from solver.simulation import Simulation, SimulationError
     from vtk_io import FrameWriteError, FrameWriter, write_obstacles
 
     try:
-        sim = Simulation(scene, device=device)
-    except (GeometryError, SimulationError) as err:
+        sim = Simulation(scene, device=device) if ck is None else restore_simulation(ck, device=device)
+    except (GeometryError, SimulationError, CheckpointError) as err:
         raise CliError(str(err)) from None
     except MemoryError:
         raise CliError("not enough memory for this scene; use a larger particles.spacing") from None
 
     frames = scene.output.frames
-    progress = Progress(frames, args.quiet)
+    first = 0 if ck is None else ck.frame_index  # the frame already on disk that this process starts from
+    progress = Progress(frames, args.quiet, first)
     timings_path = out / "timings.csv"
     code = EXIT_OK
     writer = None
     kernel_writer = None
+    append_from = None if ck is None else first + 1
     try:
-        writer = FrameWriter(out, series_name=scene.name, compressor=scene.output.compressor)
+        writer = FrameWriter(out, series_name=scene.name, compressor=scene.output.compressor, append_from=append_from)
         if sim.writes_kernel_series:
-            kernel_writer = FrameWriter(out, series_name=f"{scene.name}_kernels", compressor=scene.output.compressor)
+            kernel_writer = FrameWriter(out, series_name=f"{scene.name}_kernels", compressor=scene.output.compressor, append_from=append_from)
+        if ck is not None:
+            _drop_frames_after(out, [scene.name] + ([f"{scene.name}_kernels"] if kernel_writer else []), first, timings_path)
         meshes = sim.obstacle_meshes()
-        if meshes:
+        if meshes and ck is None:
             write_obstacles(out, meshes)
     except (FrameWriteError, OSError) as err:
         _close_quietly(writer)
@@ -273,19 +300,33 @@ def cmd_run(args) -> int:
         _close_quietly(writer)
         raise CliError(f"cannot write the series of scene {scene.name!r} to {out}: {err}") from None
     if not args.quiet:
+        resumed = "" if ck is None else f", resumed after frame {first} (t={ck.time:.4f} s)"
         print(
             f"turbsph {_version()}: {scene.name} ({scene.solver.method}) on {sim.device}, {sim.particle_count:,} fluid + "
-            f"{len(sim.boundary_x):,} boundary particles, {frames} frames at {scene.output.frame_rate:g}/s -> {out}",
+            f"{len(sim.boundary_x):,} boundary particles, {frames} frames at {scene.output.frame_rate:g}/s -> {out}{resumed}",
             file=sys.stderr,
         )
-    last_good = -1  # index of the last frame handed to the writer
+    last_good = -1 if ck is None else first  # index of the last frame handed to the writer
+    if ck is not None and first == frames and not args.quiet:
+        print(f"turbsph: the run in {out} is complete (checkpoint after its last frame, {frames}); nothing to resume", file=sys.stderr)
+
+    def checkpoint(index: int) -> None:
+        """After frame ``index``: once its files are on disk, the state that continues from it."""
+        if every and (index % every == 0 or index == frames):
+            writer.flush()
+            if kernel_writer is not None:
+                kernel_writer.flush()
+            write_checkpoint(out, sim, scene_file=str(scene_file) if scene_file else None, overrides=overrides)
+
     try:
-        with open(timings_path, "w", newline="") as fh:
+        with open(timings_path, "w" if ck is None else "a", newline="") as fh:
             table = csv.writer(fh)
-            table.writerow(["frame", "time", "steps", "wall_seconds", "particles", "pressure_iterations"])
-            writer.write(sim.frame())
-            last_good = 0
-            for _ in range(frames):
+            if ck is None:
+                table.writerow(TIMINGS_HEADER)
+                writer.write(sim.frame())
+                last_good = 0
+                checkpoint(0)
+            for _ in range(frames - first):
                 sim.advance_frame()
                 stats = sim.reset_stats()
                 frame = sim.frame()
@@ -296,6 +337,7 @@ def cmd_run(args) -> int:
                 table.writerow([frame.index, f"{frame.time:.9g}", stats.steps, f"{stats.wall_seconds:.6f}", frame.particle_count, stats.pressure_iterations])
                 fh.flush()
                 progress.update(frame.index, frame.time, frame.particle_count, stats.steps, stats.wall_seconds)
+                checkpoint(frame.index)
         writer.close()
         if kernel_writer is not None:
             kernel_writer.close()
@@ -316,10 +358,75 @@ def cmd_run(args) -> int:
         _close_quietly(writer)
         _close_quietly(kernel_writer)
         progress.end_line()
-        _write_run_record(out, scene, sim, device, EXIT_INTERRUPTED if isinstance(err, KeyboardInterrupt) else EXIT_INTERNAL, last_good)
+        _write_run_record(out, scene, sim, device, EXIT_INTERRUPTED if isinstance(err, KeyboardInterrupt) else EXIT_INTERNAL, last_good, first)
         raise
-    _write_run_record(out, scene, sim, device, code, last_good)
+    _write_run_record(out, scene, sim, device, code, last_good, first)
     return code
+
+
+TIMINGS_HEADER = ["frame", "time", "steps", "wall_seconds", "particles", "pressure_iterations"]
+
+
+def _resume_point(args):
+    """The checkpoint of ``--resume RUN_DIR`` and the scene stored in it (refusing what does not fit, in one line)."""
+    from solver.checkpoint import CheckpointError, read_checkpoint, scene_of
+
+    given = [name for name, value in (("SCENE", args.scene), ("--out", args.out), ("--set", args.overrides), ("--frames", args.frames), ("--overwrite", args.overwrite)) if value]
+    if given:
+        raise CliError(f"--resume continues a run as it was started (its checkpoint holds the scene); it takes no {', '.join(given)}")
+    folder = Path(args.resume)
+    try:
+        if not folder.is_dir():
+            raise CliError(f"--resume: run folder {folder} not found" if not folder.exists() else f"--resume: {folder} is not a folder")
+        ck = read_checkpoint(folder)
+        scene = scene_of(ck)
+    except CheckpointError as err:
+        raise CliError(str(err)) from None
+    except OSError as err:
+        raise CliError(f"--resume: cannot read {folder}: {err.strerror or err}") from None
+    if not 0 <= ck.frame_index <= scene.output.frames:
+        raise CliError(f"checkpoint {ck.path} is at frame {ck.frame_index}, outside the run's 0..{scene.output.frames}")
+    _check_series_before(folder, scene.name, ck.frame_index)
+    return ck, scene, ck.meta.get("scene_file"), list(ck.meta.get("overrides") or [])
+
+
+def _check_series_before(folder: Path, series_name: str, last: int) -> None:
+    """The series must hold frames 0..last (the checkpoint was written after they were on disk)."""
+    from vtk_io import read_pvd
+    from vtk_io.series import frame_index_from_name
+
+    pvd = folder / f"{series_name}.pvd"
+    try:
+        listed = {frame_index_from_name(series_name, e.file): e.file for e in read_pvd(pvd)} if pvd.is_file() else {}
+        missing = [i for i in range(last + 1) if i not in listed or not (folder / listed[i]).is_file()]
+    except (OSError, ValueError) as err:
+        raise CliError(f"--resume: cannot read the series index {pvd}: {err}") from None
+    if missing:
+        shown = ", ".join(map(str, missing[:5])) + (", ..." if len(missing) > 5 else "")
+        raise CliError(f"--resume: {pvd} lacks frame(s) {shown} before the checkpoint's frame {last}; the run folder was changed, start the run again")
+
+
+def _drop_frames_after(folder: Path, series_names: Sequence[str], last: int, timings_path: Path) -> None:
+    """Remove what a stopped run wrote after frame ``last``: frame files, temporary files, timing rows."""
+    from vtk_io.series import frame_index_from_name
+
+    for entry in folder.iterdir():
+        name = entry.name
+        stale = name.startswith(".") and name.endswith(".tmp")  # left by a killed writer
+        stale = stale or any((frame_index_from_name(s, name) or -1) > last for s in series_names)
+        if stale and entry.is_file():
+            entry.unlink()
+    rows = []
+    if timings_path.is_file():
+        with open(timings_path, newline="") as fh:
+            rows = [r for r in csv.reader(fh)][1:]
+    keep = [r for r in rows if len(r) == len(TIMINGS_HEADER) and r[0].isdigit() and int(r[0]) <= last]
+    tmp = timings_path.with_name(f".{timings_path.name}.tmp")
+    with open(tmp, "w", newline="") as fh:
+        table = csv.writer(fh)
+        table.writerow(TIMINGS_HEADER)
+        table.writerows(keep)
+    os.replace(tmp, timings_path)
 
 
 def _close_quietly(writer) -> None:
@@ -331,7 +438,7 @@ def _close_quietly(writer) -> None:
         pass
 
 
-def _write_run_record(out: Path, scene, sim, device: str, code: int, last_good: int) -> None:
+def _write_run_record(out: Path, scene, sim, device: str, code: int, last_good: int, resumed_after: int = 0) -> None:
     from solver.scene import scene_to_dict
 
     record = {
@@ -344,6 +451,8 @@ def _write_run_record(out: Path, scene, sim, device: str, code: int, last_good: 
         "frames_written": last_good + 1,
         "exit_code": code,
     }
+    if resumed_after:
+        record["resumed_after_frame"] = resumed_after
     try:
         tmp = out / ".run.json.tmp"
         tmp.write_text(json.dumps(record, indent=2))

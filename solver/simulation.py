@@ -510,3 +510,140 @@ class Simulation:
     def reset_stats(self) -> StepStats:
         old, self.stats = self.stats, StepStats()
         return old
+
+    # ------------------------------------------------------------------ checkpoints (solver/checkpoint.py writes them)
+
+    _STATE_VEC3 = ("x", "v_half", "v_half_prev", "u", "accel", "accel_prev")
+    _STATE_FLOAT = ("rho", "pressure")
+    _STATE_SCALARS = ("sim_time", "step_count", "frame_end", "dt", "dt_prev", "max_speed", "max_accel", "flags", "last_step")
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Everything a later step reads, as host numpy arrays keyed ``group.name`` (a checkpoint).
+
+        Per-particle arrays are cut at the particle count; device scalars keep
+        their dtype, so :meth:`load_state_dict` restores the run bit for bit on
+        the same device. Derived arrays (neighbour lists, PCISPH scratch, computed
+        vorticity) are not stored: every step rebuilds them before reading them.
+        """
+        import hashlib
+
+        s, n = self.state, self.state.count
+        out: dict[str, np.ndarray] = {}
+        for name in self._STATE_VEC3 + self._STATE_FLOAT + ("ids",):
+            out[f"state.{name}"] = getattr(s, name).numpy()[:n].copy()
+        for name in self._STATE_SCALARS:
+            out[f"state.{name}"] = getattr(s, name).numpy().copy()
+        out["sim.frame_index"] = np.array(self.frame_index, dtype=np.int64)
+        out["sim.count"] = np.array(n, dtype=np.int64)
+        out["sim.capacity"] = np.array(s.capacity, dtype=np.int64)
+        out["sim.boundary_sha256"] = np.frombuffer(hashlib.sha256(np.ascontiguousarray(self.boundary_x, dtype=np.float64).tobytes()).digest(), dtype=np.uint8).copy()
+        src = self.sources
+        out["emitter.emitted"] = np.array(src.emitted, dtype=np.int64)
+        out["emitter.removed"] = np.array(src.removed, dtype=np.int64)
+        out["emitter.next_id"] = np.array(src.next_id, dtype=np.int64)
+        out["emitter.capacity_reached"] = np.array(src.capacity_reached, dtype=np.bool_)
+        out["emitter.next_time"] = np.array([so.next_time for so in src.sources], dtype=np.float64)
+        for name, scale in self.turbulence.scales.items():
+            out[f"turbulence.carried.{name}"] = scale.carried.numpy()[:n].copy()
+        ik = self.turbulence.kernels
+        if ik is not None:
+            k = ik.count
+            out["kernels.count"] = np.array(k, dtype=np.int64)
+            out["kernels.generations"] = np.array(ik.generations, dtype=np.int64)
+            out["kernels.centers"] = ik.sampler.samples.numpy()[:k].copy()
+            out["kernels.volume"] = ik.volume.numpy()[:k].copy()
+        return out
+
+    def load_state_dict(self, data) -> None:
+        """Restore a :meth:`state_dict` into this simulation (built from the same scene).
+
+        Raises
+        ------
+        ValueError
+            With a one-line message when the data does not fit this simulation
+            (other capacity, boundary, emitters, vorticity scales or instant kernels).
+        """
+        import hashlib
+
+        def get(key):
+            try:
+                return np.asarray(data[key])
+            except KeyError:
+                raise ValueError(f"checkpoint lacks {key!r}") from None
+
+        s = self.state
+        capacity, n = int(get("sim.capacity")), int(get("sim.count"))
+        if capacity != s.capacity:
+            raise ValueError(f"checkpoint capacity {capacity} differs from this scene's {s.capacity} particles")
+        if not 0 <= n <= capacity:
+            raise ValueError(f"checkpoint particle count {n} is outside 0..{capacity}")
+        digest = hashlib.sha256(np.ascontiguousarray(self.boundary_x, dtype=np.float64).tobytes()).digest()
+        if get("sim.boundary_sha256").tobytes() != digest:
+            raise ValueError("the boundary particles differ from the checkpoint's (a mesh file or the geometry code changed)")
+        next_time = get("emitter.next_time")
+        if len(next_time) != len(self.sources.sources):
+            raise ValueError(f"checkpoint has {len(next_time)} emitters, the scene {len(self.sources.sources)}")
+        scales = sorted(k.rsplit(".", 1)[1] for k in data.keys() if k.startswith("turbulence.carried."))
+        if scales != sorted(self.turbulence.scales):
+            raise ValueError(f"checkpoint vorticity scales {scales} differ from the scene's {sorted(self.turbulence.scales)}")
+        ik = self.turbulence.kernels
+        if ("kernels.count" in data.keys()) != (ik is not None):
+            raise ValueError("checkpoint and scene disagree on instant kernels (turbulence.large.k)")
+
+        def per_particle(key, dtype, width):
+            a = get(key)
+            shape = (n, width) if width else (n,)
+            if a.shape != shape or a.dtype != dtype:
+                raise ValueError(f"checkpoint array {key!r} has shape {a.shape} {a.dtype}, expected {shape} {np.dtype(dtype)}")
+            out = np.zeros((capacity,) + shape[1:], dtype=dtype)
+            out[:n] = a
+            return out
+
+        staged = {}
+        for name in self._STATE_VEC3:
+            staged[name] = per_particle(f"state.{name}", np.float32, 3)
+        for name in self._STATE_FLOAT:
+            staged[name] = per_particle(f"state.{name}", np.float32, 0)
+        staged["ids"] = per_particle("state.ids", np.int32, 0)
+        scalars = {}
+        for name in self._STATE_SCALARS:
+            a, want = get(f"state.{name}"), getattr(s, name)
+            if a.shape != tuple(want.shape) or a.dtype != want.numpy().dtype:
+                raise ValueError(f"checkpoint scalar {name!r} has shape {a.shape} {a.dtype}, expected {tuple(want.shape)} {want.numpy().dtype}")
+            scalars[name] = a
+        carried = {name: per_particle(f"turbulence.carried.{name}", np.float32, 3) for name in self.turbulence.scales}
+        if ik is not None:
+            k = int(get("kernels.count"))
+            centers, volume = get("kernels.centers"), get("kernels.volume")
+            if not 0 <= k <= ik.capacity or centers.shape != (k, 3) or volume.shape != (k,):
+                raise ValueError(f"checkpoint instant kernels ({k}) do not fit this scene's capacity {ik.capacity}")
+
+        # everything checked: write the device arrays
+        for name, arr in staged.items():
+            getattr(s, name).assign(arr)
+        for name, arr in scalars.items():
+            getattr(s, name).assign(arr)
+        s.count = n
+        for name, arr in carried.items():
+            self.turbulence.scales[name].carried.assign(arr)
+        src = self.sources
+        src.emitted, src.removed, src.next_id = int(get("emitter.emitted")), int(get("emitter.removed")), int(get("emitter.next_id"))
+        src.capacity_reached = bool(get("emitter.capacity_reached"))
+        for so, t in zip(src.sources, next_time):
+            so.next_time = float(t)
+        if ik is not None:
+            ik.count = k
+            ik.generations = int(get("kernels.generations"))
+            ik.sampler.count.assign(np.array([k], dtype=np.int32))
+            if k:
+                pad = np.zeros((ik.sampler.capacity, 3), dtype=np.float32)
+                pad[:k] = centers
+                ik.sampler.samples.assign(pad)
+                vol = np.zeros(ik.capacity, dtype=np.float32)
+                vol[:k] = volume
+                ik.volume.assign(vol)
+                ik.grid.build(ik.sampler.samples[:k], ik.radius)
+        self.frame_index = int(get("sim.frame_index"))
+        self.fluid_nb.overflow.zero_()
+        self.bnd_nb.overflow.zero_()
+        self.stats = StepStats()

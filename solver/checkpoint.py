@@ -1,0 +1,204 @@
+"""Checkpoints: the whole state of a run in one ``.npz`` file, so a stopped run can go on.
+
+A checkpoint holds :meth:`Simulation.state_dict` (every device array the next
+step reads, at the particle count, and the device scalars, emitter bookkeeping,
+carried vorticity and instant kernels) plus a JSON record: the scene as run
+(:func:`~solver.scene.scene_to_dict` and its ``source_dir``, so mesh files are
+found again), the scene file and ``--set`` overrides it came from, the frame it
+was taken after, and the device. :func:`restore_simulation` rebuilds the scene
+from that record, builds a :class:`Simulation` and loads the state; on the same
+device the run then continues bit for bit as if it had never stopped (Warp's
+CPU kernels run in a fixed order; on CUDA, atomics may reorder float sums).
+
+The file is written atomically: a hidden temporary file in the same folder,
+flushed and fsynced, then ``os.replace`` and an fsync of the folder, so after a
+kill or a power cut the folder holds the old checkpoint or the new one, never
+a torn file. Arrays are stored with ``allow_pickle=False`` semantics (no Python
+objects), and zip CRCs catch a corrupted file on reading.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+import numpy as np
+
+CHECKPOINT_FILE = "checkpoint.npz"
+FORMAT = 1
+_META_KEY = "meta.json"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, unreadable or does not fit the scene; the message is one line."""
+
+
+class CheckpointWriteError(OSError):
+    """A checkpoint could not be written (disk full, permissions); the old checkpoint is kept.
+
+    ``str(err)`` is the one-line message; ``err.errno`` the OS error number of the cause.
+    """
+
+    def __init__(self, message: str, errno_code: Optional[int] = None):
+        super().__init__(message)
+        self.errno = errno_code
+
+
+@dataclass
+class Checkpoint:
+    """A checkpoint read back: its JSON record and the state arrays."""
+
+    path: Path
+    meta: dict
+    arrays: dict
+
+    @property
+    def frame_index(self) -> int:
+        return int(self.meta["frame_index"])
+
+    @property
+    def time(self) -> float:
+        return float(self.meta["time"])
+
+
+def checkpoint_path(folder: Union[str, os.PathLike]) -> Path:
+    """Where the checkpoint of a run folder lives."""
+    return Path(folder) / CHECKPOINT_FILE
+
+
+def write_checkpoint(
+    folder: Union[str, os.PathLike],
+    sim,
+    *,
+    scene_file: Optional[str] = None,
+    overrides: Sequence[str] = (),
+    extra: Optional[dict] = None,
+    fsync: bool = True,
+) -> Path:
+    """Write the checkpoint of ``sim`` (after its current frame) into ``folder``, atomically.
+
+    Parameters
+    ----------
+    folder : path-like
+        The run folder; the file is ``folder/checkpoint.npz``.
+    sim : Simulation
+        Taken between frames (after ``frame()``), so the frame it names is on disk once the writer has flushed.
+    scene_file, overrides :
+        Where the scene came from (recorded for the user; resuming uses the stored scene itself).
+    extra : dict, optional
+        More JSON-able entries for the record.
+    fsync : bool
+        Flush file and folder to disk before and after the rename.
+
+    Raises
+    ------
+    CheckpointWriteError
+        With a one-line message; the previous checkpoint is left as it was.
+    """
+    from .scene import scene_to_dict
+
+    final = checkpoint_path(folder)
+    arrays = sim.state_dict()
+    meta = {
+        "format": FORMAT,
+        "frame_index": int(sim.frame_index),
+        "time": float(arrays["state.sim_time"][0]),
+        "step": int(arrays["state.step_count"][0]),
+        "particles": int(sim.state.count),
+        "device": str(sim.device),
+        "scene": scene_to_dict(sim.scene),
+        "source_dir": sim.scene.source_dir,
+        "scene_file": scene_file,
+        "overrides": list(overrides),
+    }
+    if extra:
+        meta.update(extra)
+    arrays[_META_KEY] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
+    tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            if fsync:
+                os.fsync(fh.fileno())
+        os.replace(tmp, final)
+        if fsync:
+            _fsync_folder(final.parent)
+    except OSError as err:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise CheckpointWriteError(f"cannot write checkpoint {final}: {err.strerror or err}", err.errno) from err
+    return final
+
+
+def _fsync_folder(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def read_checkpoint(path: Union[str, os.PathLike]) -> Checkpoint:
+    """Read a checkpoint file, or the checkpoint of a run folder.
+
+    Raises
+    ------
+    CheckpointError
+        One line: no checkpoint there, not a checkpoint, corrupt, or of an unknown format.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = checkpoint_path(p)
+    if not p.is_file():
+        raise CheckpointError(f"no checkpoint in {p.parent} ({p.name} not found); runs write one every --checkpoint-every frames")
+    try:
+        with open(p, "rb") as fh:
+            raw = fh.read()
+        with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        meta = json.loads(arrays.pop(_META_KEY).tobytes().decode("utf-8"))
+    except KeyError:
+        raise CheckpointError(f"{p} is not a turbsph checkpoint (no {_META_KEY} record)") from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, UnicodeDecodeError) as err:
+        raise CheckpointError(f"checkpoint {p} cannot be read ({type(err).__name__}: {' '.join(str(err).split())})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {p} has format {meta.get('format') if isinstance(meta, dict) else '?'}; this turbsph reads format {FORMAT}")
+    for key in ("frame_index", "time", "scene", "source_dir"):
+        if key not in meta:
+            raise CheckpointError(f"checkpoint {p} lacks {key!r} in its record")
+    return Checkpoint(path=p, meta=meta, arrays=arrays)
+
+
+def scene_of(ck: Checkpoint):
+    """The scene the checkpointed run used (validated again; mesh files are looked up in its source folder)."""
+    from .scene import SceneError, scene_from_dict
+
+    try:
+        return scene_from_dict(ck.meta["scene"], source_dir=ck.meta["source_dir"])
+    except SceneError as err:
+        raise CheckpointError(f"the scene stored in {ck.path} is no longer valid: {err}") from None
+
+
+def restore_simulation(ck: Checkpoint, *, device: Optional[str] = None, profile: bool = False):
+    """A :class:`Simulation` of the checkpoint's scene with its state loaded, ready for ``advance_frame()``."""
+    from .simulation import Simulation
+
+    sim = Simulation(scene_of(ck), device=device, profile=profile)
+    try:
+        sim.load_state_dict(ck.arrays)
+    except ValueError as err:
+        raise CheckpointError(f"checkpoint {ck.path} does not fit its scene: {err}") from None
+    return sim
