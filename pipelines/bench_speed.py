@@ -49,6 +49,8 @@ def run_benchmark(scene_path: str, *, device: str, frames: int, warmup: int, ove
         "device": str(dev),
         "device_name": getattr(dev, "name", str(dev)),
         "fluid_particles": n,
+        "emitted_particles": sim.sources.emitted if sim.sources.active else None,
+        "removed_particles": sim.sources.removed if sim.sources.active else None,
         "boundary_particles": int(len(sim.boundary_x)),
         "frames": frames,
         "steps": stats.steps,
