@@ -51,29 +51,40 @@ def test_sph_curl_of_a_shear_flow_is_exact():
     assert np.abs(w[:, :2]).max() < 1e-3
 
 
-def test_ssv_vanishes_for_uniform_flow_and_not_for_a_shear():
-    from solver.turbulence.vorticity import ssv_filter_velocity, ssv_subgrid_tensor, ssv_vorticity
+def test_ssv_tensor_matches_algorithm_1_and_vanishes_for_uniform_flow():
+    from solver.kernels import cubic_w_np  # noqa: F401  (host twins live beside the device kernels)
+    from solver.turbulence.vorticity import ssv_filter_velocity, ssv_vorticity
 
     sim = Simulation(_lattice_scene(), device="cpu")
     sim._neighbors()
     sim._density()
     n, cap = sim.state.count, sim.state.capacity
-    arrays = {k: wp.zeros(cap, dtype=t, device="cpu") for k, t in [("ub", wp.vec3), ("up", wp.vec3), ("uu", wp.mat33), ("tau", wp.mat33), ("f", wp.vec3), ("w", wp.vec3)]}
+    arrays = {k: wp.zeros(cap, dtype=t, device="cpu") for k, t in [("ub", wp.vec3), ("up", wp.vec3), ("tau", wp.mat33), ("f", wp.vec3), ("w", wp.vec3)]}
     he, alpha = 2 * sim.model.support, 0.4
 
     def run():
         grid, im = sim.fluid_nb.grid.id, sim.fluid_nb.use_images
-        wp.launch(ssv_filter_velocity, n, inputs=[grid, sim.state.x, sim.state.u, sim.params, im, he, alpha, arrays["ub"], arrays["up"], arrays["uu"]], device="cpu")
-        wp.launch(ssv_subgrid_tensor, n, inputs=[grid, sim.state.x, arrays["uu"], arrays["ub"], sim.params, im, he, alpha, arrays["tau"]], device="cpu")
+        wp.launch(ssv_filter_velocity, n, inputs=[grid, sim.state.x, sim.state.u, sim.params, im, he, alpha, arrays["ub"], arrays["up"], arrays["tau"]], device="cpu")
         wp.launch(ssv_vorticity, n, inputs=[sim.state.x, arrays["tau"], arrays["up"], sim.state.rho, sim.fluid_nb.lists, sim.params, arrays["f"], arrays["w"]], device="cpu")
         return {k: v.numpy()[:n] for k, v in arrays.items()}
 
     _set_velocity(sim, lambda x: np.tile([1.0, 0.5, 0.0], (len(x), 1)))
     r = run()
     assert np.abs(r["up"]).max() < 1e-5 and np.abs(r["tau"]).max() < 1e-4 and np.abs(r["w"]).max() < 1e-4
-    _set_velocity(sim, lambda x: np.stack([np.sin(4 * np.pi * x[:, 1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1))
+    x, u = _set_velocity(sim, lambda x: np.stack([np.sin(4 * np.pi * x[:, 1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1))
     r = run()
-    # the filter removes part of the short wave: u' is a fraction of u, tau_xy != 0, omega_S along z
+    # host reference of Algorithm 1 (two filter passes, Eq. 10 with S_ij(h_e)) at a few particles
+    L = np.array([1.0, 1.0, 0.5])
+    uu = u[:, :, None] * u[:, None, :]
+    for i in range(0, n, 97):
+        dv = x[i] - x
+        dv -= L * np.round(dv / L)
+        r2 = (dv**2).sum(axis=1) / he**2
+        S = np.where(r2 < 1, (1 - r2) ** 3, 0.0)
+        ubar = (1 - alpha) * u[i] + alpha * (S @ u) / S.sum()
+        tau = (1 - alpha) * uu[i] + alpha * np.tensordot(S, uu, axes=1) / S.sum() - np.outer(ubar, ubar)
+        assert np.allclose(r["ub"][i], ubar, atol=2e-4) and np.allclose(r["tau"][i], tau, atol=2e-4)
+    # the filter removes part of the short wave: u' is a fraction of u, tau != 0, omega_S along z
     assert 0.01 < np.abs(r["up"][:, 0]).max() < 0.5
     assert np.abs(r["tau"][:, 0, 0]).max() > 1e-4
     assert np.abs(r["w"][:, 2]).max() > 10 * np.abs(r["w"][:, :2]).max()

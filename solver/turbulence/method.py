@@ -27,7 +27,6 @@ from .vorticity import (
     evolve_vorticity,
     sph_curl,
     ssv_filter_velocity,
-    ssv_subgrid_tensor,
     ssv_vorticity,
 )
 
@@ -72,7 +71,6 @@ class TurbulenceMethod:
         if "small" in self.scales:
             self.u_bar = wp.zeros(cap, dtype=wp.vec3, device=dev)
             self.u_prime = wp.zeros(cap, dtype=wp.vec3, device=dev)
-            self.uu = wp.zeros(cap, dtype=wp.mat33, device=dev)
             self.tau = wp.zeros(cap, dtype=wp.mat33, device=dev)
             self.force_sgs = wp.zeros(cap, dtype=wp.vec3, device=dev)
             self.filter_radius = cfg.small.filter_radius_factor * sim.model.support
@@ -145,8 +143,7 @@ class TurbulenceMethod:
         a = self.cfg.small.alpha
         grid = sim.fluid_nb.grid.id
         im = sim.fluid_nb.use_images
-        self._launch(ssv_filter_velocity, s.count, [grid, s.x, s.u, sim.params, im, self.filter_radius, a, self.u_bar, self.u_prime, self.uu])
-        self._launch(ssv_subgrid_tensor, s.count, [grid, s.x, self.uu, self.u_bar, sim.params, im, self.filter_radius, a, self.tau])
+        self._launch(ssv_filter_velocity, s.count, [grid, s.x, s.u, sim.params, im, self.filter_radius, a, self.u_bar, self.u_prime, self.tau])
         self._launch(ssv_vorticity, s.count, [s.x, self.tau, self.u_prime, s.rho, sim.fluid_nb.lists, sim.params, self.force_sgs, sc.computed])
         strength = self._evolve_and_confine(sc)
         self._launch(confinement_force, s.count, [s.x, sc.carried, s.rho, sim.fluid_nb.lists, sim.params, strength, self.accel_ext])

@@ -6,7 +6,7 @@ for a rigid rotation on any particle distribution):
 Small scale, the SSV model (Section 4.5, Algorithm 1, Eqs. 8-11), with the
 resolved SPH velocity u split as u = u_bar + u' by the low-pass filter of Eq. 10:
     u_bar_i = (1 - alpha) u_i + alpha sum_j u_j S_ij(h_e) / sum_j S_ij(h_e)
-    tau_i = filter(u u^T)_i - u_bar_i u_bar_i^T            (Eq. 9, Algorithm 1 steps 1-2)
+    tau_i = filter(u u^T)_i - u_bar_i u_bar_i^T            (Eq. 9, Algorithm 1 steps 1-2, one neighbour walk)
     f_i^sgs = div tau_i   (row-wise divergence, Appendix A, Eq. 13)
     omega_i^S = |div tau_i| (curl u')_i                       (Eq. 11)
 Evolution of the carried vorticity w of each scale (Eq. 12):
@@ -58,11 +58,16 @@ def ssv_filter_velocity(
     u_prime: wp.array(dtype=wp.vec3),
     tau: wp.array(dtype=wp.mat33),
 ):
-    """Algorithm 1, step 1: u_bar (Eq. 10), u' = u - u_bar, and the unfiltered product u u^T."""
+    """Algorithm 1 in one neighbour walk: u_bar (Eq. 10), u' = u - u_bar, tau = filter(u u^T) - u_bar u_bar^T.
+
+    Step 2 of Algorithm 1 filters the products (u_j)(u_j)^T, which depend on the
+    neighbours' velocities only, so both filters share the walk over h_e.
+    """
     i = wp.tid()
     xi = x[i]
     ui = vel[i]
     acc = wp.vec3(0.0)
+    acc_uu = wp.mat33(0.0)
     ws = float(0.0)
     shifts = int(1)
     if use_images != 0:
@@ -72,48 +77,18 @@ def ssv_filter_velocity(
             q = xi + image_offset(s, p)
             for j in wp.hash_grid_query(grid, q, filter_radius):
                 sw = filter_s(wp.length(q - x[j]), filter_radius)
-                acc += sw * vel[j]
+                uj = vel[j]
+                acc += sw * uj
+                acc_uu += sw * wp.outer(uj, uj)
                 ws += sw
     ub = ui
+    uu = wp.outer(ui, ui)
     if ws > 0.0:
         ub = (1.0 - alpha) * ui + alpha * (acc / ws)
+        uu = (1.0 - alpha) * uu + alpha * (acc_uu / ws)
     u_bar[i] = ub
     u_prime[i] = ui - ub
-    tau[i] = wp.outer(ui, ui)
-
-
-@wp.kernel
-def ssv_subgrid_tensor(
-    grid: wp.uint64,
-    x: wp.array(dtype=wp.vec3),
-    uu: wp.array(dtype=wp.mat33),
-    u_bar: wp.array(dtype=wp.vec3),
-    p: SphParams,
-    use_images: int,
-    filter_radius: float,
-    alpha: float,
-    tau: wp.array(dtype=wp.mat33),
-):
-    """Algorithm 1, step 2: tau_i = filter(u u^T)_i - u_bar_i u_bar_i^T (the same low-pass filter)."""
-    i = wp.tid()
-    xi = x[i]
-    acc = wp.mat33(0.0)
-    ws = float(0.0)
-    shifts = int(1)
-    if use_images != 0:
-        shifts = 27
-    for s in range(shifts):
-        if image_active(s, xi, filter_radius, p):
-            q = xi + image_offset(s, p)
-            for j in wp.hash_grid_query(grid, q, filter_radius):
-                sw = filter_s(wp.length(q - x[j]), filter_radius)
-                acc += sw * uu[j]
-                ws += sw
-    f = uu[i]
-    if ws > 0.0:
-        f = (1.0 - alpha) * uu[i] + alpha * (acc / ws)
-    ub = u_bar[i]
-    tau[i] = f - wp.outer(ub, ub)
+    tau[i] = uu - wp.outer(ub, ub)
 
 
 @wp.kernel
