@@ -7,7 +7,7 @@ OUT=${OUT:-/tmp/out}
 J=$OUT/method.jsonl
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee $OUT/gpu.txt
 OFF="--set turbulence.hermite=false --set turbulence.large.k=0 --set turbulence.normal.k=0 --set turbulence.small.k=0"
-b() { timeout 240 python -m pipelines.bench_speed "$@" --device cuda --json $J; }
+b() { timeout 170 python -m pipelines.bench_speed "$@" --device cuda --json $J; }
 echo "| run | method | device | particles | steps | s/frame | steps/s | particle-steps/s | iterations/step |"
 # Table 1 at the paper's counts: frames 1..150 timed after one warm-up frame
 b sample_scenes/dam_break.toml --frames 149 --warmup 1 $OFF --label table1_dam24k_conventional
@@ -20,6 +20,3 @@ b sample_scenes/dam_break.toml --frames 20 --warmup 1 --set particles.spacing=0.
 b sample_scenes/dam_break.toml --frames 20 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method
 b sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 $OFF --label stream450k_conventional
 b sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 --label stream450k_method
-# 1M dam break
-b sample_scenes/dam_break.toml --frames 2 --warmup 1 --set particles.spacing=0.00577 $OFF --label dam1M_pcisph_conventional
-b sample_scenes/dam_break.toml --frames 1 --warmup 1 --set particles.spacing=0.00577 --profile --label dam1M_pcisph_method_profile
