@@ -1,0 +1,190 @@
+"""The shipped ParaView script ``pipelines/paraview/open_series.py`` under pvbatch (headless, Xvfb).
+
+One small CPU run of the quick scene with the method (2 frames); the script
+opens it, colours by a vorticity field, writes a screenshot from below and a
+state file; pvpython then loads the state as a user's ParaView would.
+Skipped only where pvbatch / pvpython or Xvfb is not installed.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import shutil
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ElementTree
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PVBATCH = shutil.which("pvbatch")
+PVPYTHON = shutil.which("pvpython")
+XVFB = shutil.which("Xvfb")
+FIELD = "vorticity_normal_magnitude"
+
+needs_paraview = pytest.mark.skipif(PVBATCH is None or XVFB is None, reason="pvbatch (ParaView) or Xvfb is not on PATH")
+
+
+def script_path() -> Path:
+    """Where a user finds the script: next to the installed ``pipelines.paraview`` package."""
+    proc = subprocess.run([sys.executable, "-c", "import pipelines.paraview, os; print(os.path.dirname(pipelines.paraview.__file__))"],
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    return Path(proc.stdout.strip()) / "open_series.py"
+
+
+def paraview_env(display: str | None = None) -> dict:
+    """ParaView brings its own Python, VTK and numpy: keep the venv's out of its way."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "DISPLAY")}
+    if display:
+        env["DISPLAY"] = display
+    return env
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paraview_script") / "method"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "run", str(REPO / "sample_scenes" / "quick.toml"), "--out", str(out),
+                           "--frames", "2", "--device", "cpu", "--quiet", "--set", "turbulence.large.k=1", "--set", "turbulence.normal.k=1",
+                           "--set", "turbulence.small.k=0.05", "--set", "turbulence.kernel_output=true"],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out
+
+
+@pytest.fixture(scope="module")
+def xvfb():
+    """One Xvfb for the module (``-displayfd``: it says when it accepts connections; ``-noreset``: it survives pvbatch's exits)."""
+    if XVFB is None:
+        pytest.skip("Xvfb is not on PATH")
+    for _attempt in range(5):
+        number = next(n for n in range(120, 250) if not Path(f"/tmp/.X{n}-lock").exists() and not Path(f"/tmp/.X11-unix/X{n}").exists())
+        ready_r, ready_w = os.pipe()
+        proc = subprocess.Popen([XVFB, f":{number}", "-screen", "0", "1280x1024x24", "-nolisten", "tcp", "-noreset", "-displayfd", str(ready_w)],
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, pass_fds=(ready_w,))
+        os.close(ready_w)
+        answer, deadline = b"", time.monotonic() + 20
+        while answer.strip() != str(number).encode() and proc.poll() is None and time.monotonic() < deadline:
+            if select.select([ready_r], [], [], 0.2)[0]:
+                chunk = os.read(ready_r, 64)
+                if not chunk:
+                    break
+                answer += chunk
+        if proc.poll() is None and answer.strip() == str(number).encode():
+            break
+        proc.kill()
+        proc.wait()
+        os.close(ready_r)
+    else:
+        pytest.fail("Xvfb did not start")
+    try:
+        yield f":{number}"
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        os.close(ready_r)
+
+
+def test_the_script_ships_in_the_package():
+    path = script_path()
+    assert path.is_file()
+    import ast
+
+    imported = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            imported |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            imported.add((node.module or "").split(".")[0])
+    allowed = {"argparse", "json", "math", "os", "sys", "paraview", "vtkmodules", "numpy"}  # ParaView's Python has these
+    assert imported <= allowed, f"the script must run in ParaView's Python alone: {imported - allowed}"
+
+
+@needs_paraview
+def test_pvbatch_screenshot_and_state(run, tmp_path, xvfb):
+    from matplotlib.image import imread
+
+    from vtk_io import read_series
+
+    png, state = tmp_path / "below.png", tmp_path / "below.pvsm"
+    proc = subprocess.run([PVBATCH, str(script_path()), str(run / "quick.pvd"), "--screenshot", str(png), "--state", str(state),
+                           "--field", FIELD, "--size", "640x400"],
+                          capture_output=True, text=True, timeout=240, env=paraview_env(xvfb), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert f"screenshot {png}" in proc.stdout and f"state {state}" in proc.stdout
+
+    image = (imread(png)[:, :, :3] * 255).round()
+    assert image.shape[:2] == (400, 640)
+    assert image.std() > 5.0, "blank screenshot"
+    saturation = image.max(axis=2) - image.min(axis=2)
+    assert (saturation > 60).mean() > 0.02, "no coloured particles"
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    assert ((r > 120) & (r > 1.6 * g) & (r > 1.6 * b)).sum() > 20, "no red (high vorticity) particles"
+    assert ((b > 100) & (b > 1.3 * r)).sum() > 200, "no blue (low vorticity) particles"
+
+    # the state file: the series by absolute path, coloured by the field over 0 .. its 99.5th percentile over all
+    # frames (the maximum where ParaView's Python has no numpy), camera from below
+    series = read_series(run / "quick.pvd")
+    values = np.concatenate([series.arrays(i)[FIELD] for i in range(len(series))]).astype(np.float64)
+    tops = (float(np.percentile(values, 99.5)), float(values.max()))
+    root = ElementTree.parse(state).getroot()
+    files = [e.get("value") for p in root.iter("Property") if p.get("name") == "FileName" for e in p.iter("Element")]
+    assert str(run / "quick.pvd") in files and str(run / "quick_kernels.pvd") in files, files
+    colour_arrays = [e.get("value") for p in root.iter("Property") if p.get("name") == "ColorArrayName" for e in p.iter("Element")]
+    assert FIELD in colour_arrays
+    luts = [p for p in root.iter("Proxy") if p.get("group") == "lookup_tables"]
+    points = {}
+    for lut in luts:
+        for prop in lut.iter("Property"):
+            if prop.get("name") == "RGBPoints":
+                values = [float(e.get("value")) for e in prop.iter("Element")]
+                points[lut.get("id")] = values[0::4]
+    assert any(abs(v[0]) < 1e-9 and min(abs(v[-1] - top) for top in tops) < 1e-4 * tops[1] for v in points.values()), (tops, points)
+    camera = {p.get("name"): [float(e.get("value")) for e in p.iter("Element")] for p in root.iter("Property")
+              if p.get("name") in ("CameraPosition", "CameraFocalPoint", "CameraViewUp") and p.find("Element") is not None}
+    assert camera["CameraPosition"][1] < camera["CameraFocalPoint"][1], "the camera is not below the water"
+    assert np.allclose(camera["CameraViewUp"], [0, 0, 1], atol=1e-6)
+
+
+@needs_paraview
+@pytest.mark.skipif(PVPYTHON is None, reason="pvpython is not on PATH")
+def test_the_state_file_opens_in_paraview(run, tmp_path, xvfb):
+    state = tmp_path / "front.pvsm"
+    proc = subprocess.run([PVBATCH, str(script_path()), str(run), "--state", str(state), "--field", "speed", "--view", "front"],
+                          capture_output=True, text=True, timeout=240, env=paraview_env(xvfb), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    check = tmp_path / "load.py"
+    check.write_text(
+        "import sys\n"
+        "from paraview import simple\n"
+        "simple.LoadState(sys.argv[1])\n"
+        "sources = simple.GetSources().values()\n"
+        "names = sorted(source.FileName.split('/')[-1] for source in sources)\n"
+        "reader = [source for source in sources if source.FileName.endswith('/quick.pvd')][0]\n"
+        "reader.UpdatePipeline(reader.TimestepValues[-1])\n"
+        "print('SOURCES', ','.join(names))\n"
+        "print('POINTS', reader.GetDataInformation().GetNumberOfPoints())\n"
+        "print('COLOUR', simple.GetDisplayProperties(reader).ColorArrayName[1])\n"
+    )
+    proc = subprocess.run([PVPYTHON, str(check), str(state)], capture_output=True, text=True, timeout=240, env=paraview_env(xvfb), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    lines = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if line.split(" ", 1)[0] in ("SOURCES", "POINTS", "COLOUR"))
+    assert lines["SOURCES"].split(",") == ["quick.pvd", "quick_kernels.pvd"], lines
+    assert int(lines["POINTS"]) == 3360 and lines["COLOUR"] == "speed"
+
+
+@needs_paraview
+def test_a_missing_field_is_a_one_line_error(run, tmp_path, xvfb):
+    proc = subprocess.run([PVBATCH, str(script_path()), str(run), "--field", "nonexistent"], capture_output=True, text=True,
+                          timeout=240, env=paraview_env(xvfb), cwd=tmp_path)
+    assert proc.returncode != 0 and "has no point field 'nonexistent'" in proc.stdout + proc.stderr
