@@ -28,26 +28,22 @@ FIGURES = {
 RUN_COUNTS = {"figure3": 2, "figure4": 1, "figure5": 1, "figure7": 2, "figure8": 2}
 
 
-def _cli_module():
-    """The running ``pipelines.cli`` module.
-
-    Under ``python -m pipelines.cli`` that module is ``__main__``, and a plain
-    ``import pipelines.cli`` would load a second copy whose ``CliError`` its
-    ``main()`` does not catch; so take the classes from ``__main__`` then.
-    Imported late because ``pipelines.cli`` imports this module.
-    """
-    main = sys.modules.get("__main__")
-    if getattr(getattr(main, "__spec__", None), "name", None) == "pipelines.cli" and hasattr(main, "CliError"):
-        return main
-    import pipelines.cli
-
-    return pipelines.cli
-
-
 def _cli_error(message: str, code: int | None = None) -> Exception:
-    """A ``CliError`` of the running CLI (exit 2, bad input, unless ``code`` says otherwise)."""
-    cli = _cli_module()
-    return cli.CliError(message, cli.EXIT_BAD_INPUT if code is None else code)
+    """A ``pipelines.cli.CliError`` (exit 2, bad input, unless ``code`` says otherwise).
+
+    Under ``python -m pipelines.cli`` the running CLI is ``__main__``, a second copy of
+    ``pipelines.cli`` whose ``main()`` catches only its own ``CliError``; the error is then
+    an instance of both classes, so whichever copy runs catches it. Imported late because
+    ``pipelines.cli`` imports this module.
+    """
+    import pipelines.cli as cli
+
+    error_class = cli.CliError
+    main = sys.modules.get("__main__")
+    running = getattr(main, "CliError", None)
+    if getattr(getattr(main, "__spec__", None), "name", None) == "pipelines.cli" and running not in (None, error_class):
+        error_class = type("CliError", (running, error_class), {})
+    return error_class(message, cli.EXIT_BAD_INPUT if code is None else code)
 
 
 def frame_list(text: str) -> list[int]:
@@ -121,11 +117,17 @@ def run_figure_command(args) -> int:
     except PipelineError as err:
         raise _cli_error(str(err)) from None
     except OSError as err:
-        raise _cli_error(f"cannot write {err.filename or 'the output'}: {err.strerror or err}", _cli_module().EXIT_OUTPUT) from None
+        raise _cli_error(f"cannot write {err.filename or 'the output'}: {err.strerror or err}", _exit_output()) from None
     for path in written:
         print(path)
     sys.stdout.flush()
     return 0
+
+
+def _exit_output() -> int:
+    from pipelines.cli import EXIT_OUTPUT
+
+    return EXIT_OUTPUT
 
 
 def _analyze(args) -> list[Path]:
