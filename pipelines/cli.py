@@ -32,6 +32,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Optional, Sequence
 
+from pipelines.figure_cli import add_figure_commands, run_figure_command
+
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
@@ -74,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress display")
     run.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint (takes no SCENE, --out, --set, --frames)")
     run.add_argument("--checkpoint-every", type=int, default=10, metavar="N", help="write RUN_DIR/checkpoint.npz every N frames (default 10; 0: never)")
+    add_figure_commands(sub)
     return parser
 
 
@@ -95,6 +98,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         args = parser.parse_args(argv)
         if args.command == "run":
             return cmd_run(args)
+        if args.command in ("figure", "analyze"):
+            return run_figure_command(args)
         parser.print_help()
         return EXIT_OK
     except CliError as err:
@@ -257,7 +262,13 @@ def cmd_run(args) -> int:
         except Exception as err:  # the loader choked on this input: still bad input, still one line
             raise CliError(f"{args.scene}: cannot load the scene ({type(err).__name__}: {err})") from None
 
-    device = _resolve_device(args.device)
+    requested = args.device
+    if ck is not None and requested is None:  # continue on the kind of device the checkpoint was written on
+        kind = "cuda" if str(ck.meta.get("device", "")).startswith("cuda") else "cpu"
+        requested = kind if kind == "cpu" or _init_warp().is_cuda_available() else None
+    device = _resolve_device(requested)
+    if ck is not None and not str(ck.meta.get("device", "")).startswith(device):
+        print(f"turbsph: warning: the checkpoint was written on {ck.meta.get('device')}; continuing on {device}, so frames after it may differ in the last bits", file=sys.stderr)
     if ck is None:
         out = Path(args.out or scene.run_directory)
         _prepare_out_dir(out, scene.name, args.overwrite)
@@ -462,4 +473,7 @@ def _write_run_record(out: Path, scene, sim, device: str, code: int, last_good: 
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # run the importable copy of this module, so that its exception classes are the ones other modules import
+    from pipelines import cli as _cli
+
+    sys.exit(_cli.main())
