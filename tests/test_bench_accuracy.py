@@ -1,0 +1,115 @@
+"""The accuracy benchmark (pipelines/bench_accuracy.py) and the Poiseuille case against its analytic solution.
+
+The full sweeps are run by hand (docs/benchmarks/accuracy/README.md); here a ``--quick`` run of two cheap
+cases must write valid JSON, a Markdown table and non-blank plots, and the Poiseuille start-up must match
+the series solution within a stated tolerance. Together about 15 s on one CPU core.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from pipelines import bench_accuracy as ba
+from pipelines import validation as v
+
+RUN_KEYS = {"label", "config", "overrides", "status", "error", "message", "wall_seconds", "cpu_seconds", "steps", "frames", "particles", "metrics", "series"}
+CONFIG_KEYS = {"level", "method", "hermite", "turbulence", "cfl", "support_factor", "group"}
+
+
+def _non_blank_png(path) -> None:
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 200
+    rgb = img[..., :3]
+    assert float(rgb.std()) > 0.02, "the plot is a flat image"
+    assert float((rgb.mean(axis=2) < 0.9).mean()) > 0.01, "the plot has (almost) nothing drawn on it"
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench_accuracy")
+    logs: list[str] = []
+    args = ba.add_arguments(__import__("argparse").ArgumentParser()).parse_args(["--quick", "--cases", "poiseuille,surge_front", "--out", str(out)])
+    rc = ba.run(args, log=logs.append)
+    return rc, out, logs
+
+
+def test_quick_run_writes_json_table_and_plots(quick_run):
+    rc, out, logs = quick_run
+    assert rc == 0, logs
+    data = json.loads((out / "accuracy.json").read_text())
+    assert data["schema"] == ba.SCHEMA
+    assert data["quick"] is True and data["device"] == "cpu"
+    assert {"cpu", "logical_cpus", "warp", "threads"} <= set(data["hardware"])
+    assert list(data["cases"]) == ["poiseuille", "surge_front"]
+    for name, case in data["cases"].items():
+        assert {"title", "reference", "error_key", "error_label", "runs"} <= set(case)
+        assert case["error_key"] == ba.CASES[name].error_key
+        assert case["runs"], name
+        for r in case["runs"]:
+            assert RUN_KEYS <= set(r), set(RUN_KEYS) - set(r)
+            assert CONFIG_KEYS <= set(r["config"])
+            assert r["status"] == "ok", r["message"]
+            assert math.isfinite(r["error"]) and r["error"] >= 0
+            assert r["wall_seconds"] > 0 and r["cpu_seconds"] > 0 and r["steps"] > 0 and r["particles"] > 0
+    table = (out / "accuracy.md").read_text()
+    assert table.count("| configuration |") == 2 and "Poiseuille" in table
+    _non_blank_png(out / "accuracy_pareto.png")
+    _non_blank_png(out / "poiseuille_profile.png")
+
+
+def test_replot_and_bad_case(quick_run, tmp_path):
+    rc, out, _ = quick_run
+    assert rc == 0
+    (out / "accuracy_pareto.png").unlink()
+    parse = lambda argv: ba.add_arguments(__import__("argparse").ArgumentParser()).parse_args(argv)  # noqa: E731
+    assert ba.run(parse(["--replot", "--out", str(out)]), log=lambda s: None) == 0
+    _non_blank_png(out / "accuracy_pareto.png")
+    msgs: list[str] = []
+    assert ba.run(parse(["--cases", "nonsense", "--out", str(tmp_path)]), log=msgs.append) == 2
+    assert "unknown case nonsense" in msgs[0]
+    assert ba.run(parse(["--replot", "--out", str(tmp_path / "empty")]), log=msgs.append) == 2
+
+
+def test_pareto_front():
+    pts = [(1.0, 0.5), (2.0, 0.6), (3.0, 0.2), (0.5, 0.9), (4.0, 0.2)]
+    assert ba.pareto_front(pts) == [3, 0, 2]
+
+
+def test_poiseuille_series_solution():
+    y = np.linspace(-0.5, 0.5, 41)
+    kw = dict(force=0.4, nu=0.05, half_width=0.5)
+    assert np.abs(v.poiseuille_profile(y, 0.0, **kw)).max() < 2e-3  # starts from rest (series truncated at 200 terms)
+    steady = v.poiseuille_profile(y, math.inf, **kw)
+    assert steady.max() == pytest.approx(1.0) and abs(steady[0]) < 1e-12
+    late = v.poiseuille_profile(y, 50.0, **kw)  # 10 D^2/nu: steady to 1e-10
+    assert np.allclose(late, steady, atol=1e-9)
+    mid = v.poiseuille_profile(np.array([0.0]), 2.5, **kw)[0]
+    assert 0.69 < mid < 0.71  # centre speed at t = 0.5 D^2/nu: 0.6995 of the steady peak
+
+
+def test_poiseuille_start_up_matches_the_series_solution():
+    """WCSPH, 20 layers across the channel (d = 0.05 m, Re 20), t = 0.5 D^2/nu, against the series solution.
+
+    Measured 2026-12-12 (CPU): L2 relative profile error 0.195, centre speed 14 % high, cross-flow rms
+    0.09 % of U. The error is the SPH viscosity operator: on the rest lattice at H = 2d it gives 0.70 of nu
+    in shear (validation.shear_viscosity_lattice_factor), and against the solution for 0.70 nu the error is
+    0.067 (the rest is wall slip). Bounds: 0.25 / 0.20 / 0.01.
+    """
+    r = v.run_poiseuille()
+    print({k: x for k, x in r.items() if not isinstance(x, list)})
+    assert r["t_end_viscous"] == pytest.approx(0.5)
+    assert r["particles"] == 600
+    assert r["l2_end"] < 0.25
+    assert 0.0 < r["umax_error_end"] < 0.20  # the SPH channel runs fast (too little shear viscosity), never slow
+    assert r["cross_flow"] < 0.01
+    prof = np.array(r["profile_u"])
+    assert len(prof) == 20
+    assert np.allclose(prof, prof[::-1], atol=0.02 * prof.max())  # symmetric about the centre line
+    half = prof[:10]
+    assert (np.diff(half) > 0).all()  # rises monotonically from the wall to the centre
