@@ -76,6 +76,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress display")
     run.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint (takes no SCENE, --out, --set, --frames)")
     run.add_argument("--checkpoint-every", type=int, default=10, metavar="N", help="write RUN_DIR/checkpoint.npz every N frames (default 10; 0: never)")
+    bench = sub.add_parser("bench", help="benchmarks: accuracy against references, speed, stability")
+    bench_sub = bench.add_subparsers(dest="bench", parser_class=_Parser)
+    from pipelines import bench_accuracy
+
+    bench_accuracy.add_arguments(bench_sub.add_parser("accuracy", help="run time against error for the validation cases"))
     add_figure_commands(sub)
     return parser
 
@@ -100,6 +105,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return cmd_run(args)
         if args.command in ("figure", "analyze"):
             return run_figure_command(args)
+        if args.command == "bench" and getattr(args, "bench", None) == "accuracy":
+            from pipelines import bench_accuracy
+
+            return bench_accuracy.run(args)
         parser.print_help()
         return EXIT_OK
     except CliError as err:

@@ -127,7 +127,10 @@ def choose_time_step(
     flags: wp.array(dtype=wp.int32),
     last_step: wp.array(dtype=wp.int32),
 ):
-    """dt = min(CFL d/max(c + v_max, v_ref), 0.25 sqrt(d/a_max), 0.125 d^2/nu, max_dt), fitted to the frame end.
+    """dt = min(CFL d/max(c + v_max, v_ref), 0.25 sqrt(d/a_max), 0.05 d^2/nu, max_dt), fitted to the frame end.
+
+    The viscous factor 0.05 is measured: plane Poiseuille flow went unstable at
+    0.07-0.08 d^2/nu (the classic 0.125 assumes an implicit or exact Laplacian).
 
     v_ref, the free-fall speed of the scene, keeps incompressible solvers (c = 0)
     from taking steps that only a still fluid allows (PCISPH diverges at rest
@@ -144,7 +147,7 @@ def choose_time_step(
     if amax > 0.0:
         h = wp.min(h, 0.25 * wp.sqrt(d / amax))
     if ctl.viscosity > 0.0:
-        h = wp.min(h, 0.125 * d * d / ctl.viscosity)
+        h = wp.min(h, 0.05 * d * d / ctl.viscosity)
     remaining = float(frame_end[0] - sim_time[0])
     if h < ctl.min_dt and remaining > ctl.min_dt:
         flags[FLAG_DT_COLLAPSE] = 1

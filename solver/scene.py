@@ -160,7 +160,12 @@ class Emitter:
 class InitialFlow:
     """An analytic initial velocity field laid over the fluid blocks."""
 
-    kind: Literal["taylor_green_2d"] = field(metadata=_doc("'taylor_green_2d': u=-U cos(kx)sin(ky), v=U sin(kx)cos(ky)"))
+    kind: Literal["taylor_green_2d", "taylor_green_3d"] = field(
+        metadata=_doc(
+            "'taylor_green_2d': u=-U cos(kx')sin(ky'), v=U sin(kx')cos(ky') with x' = x - domain.lo; "
+            "'taylor_green_3d': u=U sin(kx)cos(ky)cos(kz), v=-U cos(kx)sin(ky)cos(kz), w=0 (absolute x; HiOCFD C3.5)"
+        )
+    )
     amplitude: float = field(default=1.0, metadata=_doc("U [m/s]"))
     wavelength: float = field(default=1.0, metadata=_doc("L [m], k = 2 pi / L"))
 
@@ -203,6 +208,7 @@ class PCISPHSettings:
     )
     min_iterations: int = field(default=3, metadata=_doc("iterations always run, >= 1"))
     max_iterations: int = field(default=50, metadata=_doc("iteration cap, >= min_iterations"))
+    clamp_negative_pressure: bool = field(default=True, metadata=_doc("p = max(p, 0): needed at free surfaces; false for periodic flows"))
 
     def __post_init__(self):
         _check(1e-5 <= self.max_density_error <= 0.2, "max_density_error", f"must be in [1e-5, 0.2], got {self.max_density_error}")

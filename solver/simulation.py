@@ -196,6 +196,13 @@ class Simulation:
             inside &= ~shape.contains(x, margin=0.5 * d)
         self.removed_in_obstacles = int((~inside).sum())
         x, v = x[inside], v[inside]
+        if scene.initial_flow is not None and scene.initial_flow.kind == "taylor_green_3d":
+            f = scene.initial_flow
+            k = 2.0 * math.pi / f.wavelength
+            X, Y, Z = (x[:, a] * k for a in range(3))
+            v = v.copy()
+            v[:, 0] += f.amplitude * np.sin(X) * np.cos(Y) * np.cos(Z)
+            v[:, 1] += -f.amplitude * np.cos(X) * np.sin(Y) * np.cos(Z)
         if scene.initial_flow is not None and scene.initial_flow.kind == "taylor_green_2d":
             f = scene.initial_flow
             k = 2.0 * math.pi / f.wavelength
@@ -334,7 +341,7 @@ class Simulation:
     def _pcisph_solve(self):
         s, n = self.state, self.state.count
         cfg = self.scene.solver.pcisph
-        clamp = 1
+        clamp = 1 if cfg.clamp_negative_pressure else 0
         s.pressure.zero_()
         self.accel_p.zero_()
         iterations = 0
