@@ -374,3 +374,38 @@ def test_disk_full_under_the_cli_exits_4_and_keeps_earlier_frames(tmp_path, caps
         assert np.isfinite(series.arrays(i)["points"]).all()
     assert not list(out.glob(".*tmp")), "no temporary files are left behind"
     assert json.loads((out / "run.json").read_text())["exit_code"] == 4
+
+
+def test_resume_after_a_full_disk_rewrites_both_series_identically(tmp_path, capsys, monkeypatch):
+    """The disk fills up at the last checkpoint (frame 4); after space is freed, --resume continues from frame 2.
+
+    With the instant-kernel series on, frames 3 and 4 of both series come out byte for byte as before.
+    """
+    out = tmp_path / "run"
+    real_replace = os.replace
+
+    def replace(src, dst):
+        if Path(dst) == out / "checkpoint.npz" and json.loads(_meta_after(src))["frame_index"] == 4:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    code, lines = _main(capsys, "run", QUICK, "--out", out, "--frames", "4", "--checkpoint-every", "2", "--device", "cpu", "--quiet",
+                        "--set", "particles.spacing=0.04", *[a for t in TURBULENCE for a in ("--set", t)], "--set", "turbulence.kernel_output=true")
+    monkeypatch.undo()
+    assert code == 4 and "cannot write checkpoint" in lines[-1], lines
+    names = [f"quick_{i:06d}.vtu" for i in (3, 4)] + [f"quick_kernels_{i:06d}.vtu" for i in (3, 4)]
+    before = {n: (out / n).read_bytes() for n in names}
+    code, lines = _main(capsys, "run", "--resume", out, "--quiet")  # no --device: the checkpoint's (cpu)
+    assert code == 0, lines
+    assert {n: (out / n).read_bytes() for n in names} == before
+    for series, first in (("quick", 0), ("quick_kernels", 1)):  # kernels exist from the first step on
+        assert [f for _, f in pvd_entries(out / f"{series}.pvd")] == [f"{series}_{i:06d}.vtu" for i in range(first, 5)]
+    from solver.checkpoint import read_checkpoint
+
+    assert read_checkpoint(out).frame_index == 4
+
+
+def _meta_after(tmp_file) -> str:
+    with np.load(tmp_file, allow_pickle=False) as npz:
+        return npz["meta.json"].tobytes().decode()

@@ -1,0 +1,93 @@
+"""The stability benchmark (pipelines/bench_stability.py), in a tiny version.
+
+The quick dam break at 4 cm spacing (420 particles), a few frames per trial:
+an unstable CFL must end in ``SimulationError`` whose one-line message says
+what, at which step, at which time, and where (a particle position), with no
+non-finite frame before it; a stable CFL must reach its last frame. Then one
+tiny sweep of each kind through the benchmark's own entry point.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+
+from pipelines import bench_stability as bs
+
+TINY = ("particles.spacing=0.04",)
+FRAMES = 5
+PCISPH = ('solver.method="pcisph"', "solver.max_dt=1.0", *bs.TURBULENCE_OFF, *TINY)
+
+
+def test_unstable_cfl_fires_the_detector_with_a_clear_message():
+    r = bs.run_trial([*PCISPH, "solver.cfl=1.0"], frames=FRAMES)
+    assert r["outcome"] == "detector", r
+    message = r["message"]
+    assert message.startswith("simulation unstable: ") and "\n" not in message, message
+    assert re.search(r"\bat step \d+\b", message), message
+    assert re.search(r"\bt = [\d.e+-]+ s\b", message), message
+    assert re.search(r"particle \d+ at \([-\d.e+]+, [-\d.e+]+, [-\d.e+]+\) m", message), message
+    assert "solver.cfl" in message, "it says what to change"
+    assert r["message_check"] == {"clear": True, "missing": []}
+    assert r["frames_reached"] < FRAMES
+    assert all(v == v and abs(v) < 1e30 for v in r["kinetic_energy"]), "no non-finite frame before the error"
+
+
+def test_stable_cfl_completes():
+    r = bs.run_trial([*PCISPH, "solver.cfl=0.5"], frames=FRAMES)
+    assert r["outcome"] == "stable" and r["stable"], r
+    assert r["frames_reached"] == FRAMES and r["message"] is None
+    assert r["simulated_seconds"] == pytest.approx(FRAMES / 25.0, abs=1e-9)
+    assert r["energy_ratio_max"] < 1.05, "a stable dam break creates no energy"
+
+
+def test_message_check_names_what_is_missing():
+    good = "simulation unstable: 3 particles left the domain through a wall (particle 7 at (0.1, -2, 3e-05) m) at step 12, t = 0.5 s; try a smaller solver.cfl"
+    assert bs.message_check(good)["clear"]
+    dt_collapse = "simulation unstable: the time step fell below solver.min_dt = 1e-07 s (speeds or accelerations exploded) at step 9, t = 0.3 s; try ..."
+    assert bs.message_check(dt_collapse) == {"clear": False, "missing": ["position"]}
+    assert bs.message_check(None) == {"clear": False, "missing": ["message"]}
+
+
+def test_tiny_cfl_sweep_brackets_the_limit():
+    s = bs.cfl_sweep("pcisph", "off", frames=FRAMES, tol=0.25, scan=0.25, beyond=(), extra=TINY)
+    assert [t["cfl"] for t in s["trials"]] == [1.0, 0.75, 0.5], "CFL 1, then down by 0.25 to two stable values in a row"
+    assert s["largest_stable_cfl"] == 0.75 and s["smallest_unstable_cfl"] == 1.0, s
+    assert s["detector"]["outcome"] == "detector" and s["detector"]["message_check"]["clear"], s["detector"]
+    assert s["stable_above_an_unstable_cfl"] == []
+    assert s["largest_energy_consistent_cfl"] in (None, 0.5, 0.75)
+
+
+def test_confinement_classes():
+    base = {"outcome": "stable", "energy_ratio_max": 1.0, "total_energy": [1.0, 0.9, 0.8, 0.7]}
+    assert bs.classify_confinement(base, 0.01) == "bounded"
+    assert bs.classify_confinement({**base, "energy_ratio_max": 1.2, "total_energy": [1.0, 1.2, 1.1, 1.0]}, 0.01) == "energy gain"
+    assert bs.classify_confinement({**base, "energy_ratio_max": 1.3, "total_energy": [1.0, 1.2, 1.25, 1.3]}, 0.01) == "growing"
+    assert bs.classify_confinement({**base, "outcome": "runaway"}, 0.01) == "runaway"
+    assert bs.classify_confinement({**base, "outcome": "detector"}, 0.01) == "detector"
+
+
+def test_benchmark_entry_point_writes_json_and_markdown(tmp_path):
+    md = tmp_path / "stability.md"
+    md.write_text(f"# Stability\n\nhand-written text\n\n{bs.RESULTS_BEGIN}\nold\n{bs.RESULTS_END}\n\nmore text\n")
+    out = tmp_path / "stability.json"
+    code = bs.main([
+        "--frames", "5", "--set", "particles.spacing=0.04", "--solvers", "pcisph", "--turbulence", "off", "--tol", "0.5", "--scan", "0.5",
+        "--beyond", "", "--epsilons", "0,5", "--runaway", "0.6", "--json", str(out), "--markdown", str(md), "--machine", "test VM",
+    ])
+    assert code == 0
+    result = json.loads(out.read_text())
+    assert result["machine"]["description"] == "test VM" and result["particles"] == 420
+    (sweep,) = result["cfl_sweeps"]
+    assert sweep["solver"] == "pcisph" and sweep["smallest_unstable_cfl"] == 1.0
+    conf = result["confinement"]
+    assert [t["epsilon"] for t in conf["trials"]] == [0.0, 5.0]
+    assert conf["trials"][1]["class"] == "runaway", "a low runaway factor stops the strong-confinement trial"
+    assert conf["safe_epsilon_max"] == 0.0 and conf["first_unbounded_epsilon"] == 5.0
+    text = md.read_text()
+    assert text.startswith("# Stability\n\nhand-written text") and text.rstrip().endswith("more text")
+    assert "old" not in text and "### Largest stable CFL number" in text and "| PCISPH | off |" in text
+    assert bs.main(["--render", str(out), "--markdown", str(md)]) == 0, "re-rendering a saved result runs nothing"
+    assert md.read_text() == text
