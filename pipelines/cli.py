@@ -81,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     from pipelines import bench_accuracy
 
     bench_accuracy.add_arguments(bench_sub.add_parser("accuracy", help="run time against error for the validation cases"))
+    from pipelines import bench_stability
+
+    bench_stability.add_arguments(bench_sub.add_parser("stability", help="largest stable CFL per solver and turbulence setting; safe confinement range"))
     add_figure_commands(sub)
     return parser
 
@@ -109,6 +112,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             from pipelines import bench_accuracy
 
             return bench_accuracy.run(args)
+        if args.command == "bench" and getattr(args, "bench", None) == "stability":
+            from pipelines import bench_stability
+
+            return bench_stability.run_from_args(args)
         parser.print_help()
         return EXIT_OK
     except CliError as err:
