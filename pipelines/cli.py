@@ -140,6 +140,29 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 # ------------------------------------------------------------------ run
 
 
+def _lock_run_folder(path: Path):
+    """An exclusive lock on the run folder for this process's lifetime (released by the OS if it dies).
+
+    Two runs (or a run and a --resume) writing into one folder would interleave frames.
+    Returns the open lock file; keep it referenced while the run goes on.
+    """
+    import fcntl
+
+    if path.exists() and not path.is_dir():
+        raise CliError(f"output folder {path} exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        handle = open(path / ".turbsph.lock", "a")  # append: an existing lock file is not touched
+    except OSError as err:
+        raise CliError(f"output folder {path} is not writable: {err.strerror or err}") from None
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        raise CliError(f"output folder {path} is in use by another turbsph run; wait for it or choose another --out") from None
+    return handle
+
+
 def _prepare_out_dir(path: Path, series_name: str, overwrite: bool) -> None:
     try:
         if path.exists() and not path.is_dir():
@@ -287,9 +310,11 @@ def cmd_run(args) -> int:
         print(f"turbsph: warning: the checkpoint was written on {ck.meta.get('device')}; continuing on {device}, so frames after it may differ in the last bits", file=sys.stderr)
     if ck is None:
         out = Path(args.out or scene.run_directory)
+        lock = _lock_run_folder(out)
         _prepare_out_dir(out, scene.name, args.overwrite)
     else:
         out = Path(args.resume)
+        lock = _lock_run_folder(out)
 
     from solver.checkpoint import CheckpointError, restore_simulation, write_checkpoint
     from solver.geometry import GeometryError

@@ -634,3 +634,16 @@ def test_cli_reports_loader_failures_in_one_line(tmp_path):
     assert_bad_input(run_cli("run", big, "--out", tmp_path / "o1", "--device", "cpu"), "big.toml")
     long_mesh = scene_with(tmp_path, QUICK_TEXT + MESH_OBSTACLE.replace("nope.obj", "a" * 5000 + ".obj"), "long.toml")
     assert_bad_input(run_cli("run", long_mesh, "--out", tmp_path / "o2", "--device", "cpu"), "long.toml")
+
+
+def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path):
+    import fcntl
+
+    out = tmp_path / "busy"
+    out.mkdir()
+    with open(out / ".turbsph.lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another run holds the folder
+        proc = run_cli("run", QUICK, "--out", out, "--frames", "1", "--device", "cpu")
+    assert proc.returncode == EXIT_BAD_INPUT
+    assert "in use by another turbsph run" in proc.stderr and "Traceback" not in proc.stderr
+    assert not list(out.glob("*.vtu"))
