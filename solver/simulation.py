@@ -446,6 +446,10 @@ class Simulation:
         if flags[FLAG_NONFINITE]:
             u = self.state.v_half.numpy()[: self.state.count]
             flags[FLAG_NONFINITE] = max(int((~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1)).sum()), 1)
+        if flags[FLAG_DT_COLLAPSE] and not (flags[FLAG_NONFINITE] or flags[FLAG_OUTSIDE]) and self.state.count:
+            a = self.state.accel.numpy()[: self.state.count]
+            mag = np.where(np.isfinite(a).all(axis=1), np.linalg.norm(np.nan_to_num(a), axis=1), np.inf)
+            bad = int(np.argmax(mag))  # the particle with the largest acceleration set the small step
         if 0 <= bad < self.state.count:
             xb = x[bad]
             where = f" (particle {int(self.state.ids.numpy()[bad])} at ({xb[0]:.4g}, {xb[1]:.4g}, {xb[2]:.4g}) m)"
@@ -455,7 +459,7 @@ class Simulation:
         elif flags[FLAG_OUTSIDE]:
             what = f"{int(flags[FLAG_OUTSIDE])} particles left the domain through a wall{where}"
         elif flags[FLAG_DT_COLLAPSE]:
-            what = f"the time step fell below solver.min_dt = {self.scene.solver.min_dt:g} s (speeds or accelerations exploded)"
+            what = f"the time step fell below solver.min_dt = {self.scene.solver.min_dt:g} s (speeds or accelerations exploded; largest acceleration{where})"
         else:
             what = "particles clumped beyond the neighbour-list capacity"
         return f"simulation unstable: {what} {when}; try a smaller solver.cfl (now {self.scene.solver.cfl:g}) or a smaller time step"
