@@ -24,6 +24,20 @@ FLAG_DT_COLLAPSE = 3
 FLAG_COUNT = 4
 
 
+@wp.func
+def wrap_periodic(xn: wp.vec3, p: SphParams) -> wp.vec3:
+    """Bring a position back into [lo, hi) on every periodic axis."""
+    for a in range(3):
+        if p.periodic[a] > 0.0:
+            L = p.domain_size[a]
+            c = xn[a] - p.domain_lo[a]
+            c = c - L * wp.floor(c / L)
+            if c >= L:
+                c = c - L
+            xn[a] = p.domain_lo[a] + c
+    return xn
+
+
 @wp.kernel
 def extrapolate_velocity(
     v_half: wp.array(dtype=wp.vec3),
@@ -69,15 +83,7 @@ def drift(
     i = wp.tid()
     h = dt[0]
     v = v_half[i]
-    xn = x[i] + h * v
-    for a in range(3):
-        if p.periodic[a] > 0.0:
-            L = p.domain_size[a]
-            c = xn[a] - p.domain_lo[a]
-            c = c - L * wp.floor(c / L)
-            if c >= L:
-                c = c - L
-            xn[a] = p.domain_lo[a] + c
+    xn = wrap_periodic(x[i] + h * v, p)
     x[i] = xn
     accel_prev[i] = accel[i]
     s = wp.length(v)
@@ -196,13 +202,4 @@ def particle_shift(
 @wp.kernel
 def apply_shift(x: wp.array(dtype=wp.vec3), shift: wp.array(dtype=wp.vec3), p: SphParams):
     i = wp.tid()
-    xn = x[i] + shift[i]
-    for a in range(3):
-        if p.periodic[a] > 0.0:
-            L = p.domain_size[a]
-            c = xn[a] - p.domain_lo[a]
-            c = c - L * wp.floor(c / L)
-            if c >= L:
-                c = c - L
-            xn[a] = p.domain_lo[a] + c
-    x[i] = xn
+    x[i] = wrap_periodic(x[i] + shift[i], p)
