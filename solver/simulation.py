@@ -44,6 +44,44 @@ from .state import State
 
 
 
+def estimated_bytes(capacity: int, boundary: int, scene: Scene) -> int:
+    """Device memory a run allocates: state, two neighbour lists, solver scratch, turbulence arrays, boundary."""
+    sf3 = (scene.particles.support_factor / 2.0) ** 3
+    per = 9 * 12 + 3 * 4  # State: 7 vec3 + rho, pressure, ids (+ scalars)
+    per += 2 * (4 + int(96 * sf3) * 4)  # fluid-fluid and fluid-boundary neighbour lists
+    per += 40 if scene.solver.method == "pcisph" else 0  # x*, rho*, a_np, a_p
+    per += 12 if scene.solver.particle_shifting > 0 else 0
+    t = scene.turbulence
+    if t.hermite or t.any_vorticity:
+        per += 12
+        for name in ("large", "normal", "small"):
+            if t.epsilon > 0 and getattr(t, name).k > 0:
+                per += 36 + (12 + 12 + 36 + 12 if name == "small" else 0) + (12 if name == "large" else 0)
+    if scene.domain.open_faces or scene.domain.open_top:
+        per += 4 * 3 + 12 + 4
+    return capacity * per + boundary * (12 + 4 + 4 + int(128 * sf3) * 4) + 64 * 2**20  # + hash grids, slack
+
+
+def _check_memory(device, capacity: int, boundary: int, scene: Scene) -> None:
+    """Refuse, before any allocation, a scene that cannot fit the device's free memory."""
+    need = estimated_bytes(capacity, boundary, scene)
+    free = None
+    if device.is_cuda:
+        free = getattr(device, "free_memory", None)
+    else:
+        try:
+            with open("/proc/meminfo") as fh:
+                info = dict(line.split(":", 1) for line in fh)
+            free = int(info["MemAvailable"].split()[0]) * 1024
+        except (OSError, KeyError, ValueError):
+            free = None
+    if free is not None and need > 0.9 * free:
+        raise SimulationError(
+            f"the scene needs about {need / 2**30:.1f} GiB of {'GPU' if device.is_cuda else 'host'} memory for {capacity:,} particle slots "
+            f"and {boundary:,} boundary particles, but {free / 2**30:.1f} GiB are free on {device}; use a larger particles.spacing"
+        )
+
+
 def _inner_layer(shape, spacing: float):
     """The same solid shrunk by one spacing: the second boundary layer of analytic obstacles.
 
@@ -110,11 +148,15 @@ class Simulation:
         self.stats = StepStats()
         self.frame_index = 0
 
+        d = scene.particles.spacing
+        lattice_estimate = sum(int(np.prod([(h - l) / d for l, h in zip(b.lo, b.hi)])) for b in scene.fluid_blocks)
+        _check_memory(self.device, max(lattice_estimate, scene.particles.capacity), 0, scene)  # before any host lattice is built
         fluid_x, fluid_v = self._initial_fluid()
         self.boundary_x = self._boundary_particles()
         self.removed_overlaps = 0
         n0 = len(fluid_x)
         n = required_capacity(scene, n0)
+        _check_memory(self.device, n, len(self.boundary_x), scene)
         self.state = State(n, self.device)
         self.state.load(fluid_x, fluid_v, np.arange(n0, dtype=np.int32))
         self.sources = ParticleSources(scene, self.state, self.device)

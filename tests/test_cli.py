@@ -647,3 +647,10 @@ def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path):
     assert proc.returncode == EXIT_BAD_INPUT
     assert "in use by another turbsph run" in proc.stderr and "Traceback" not in proc.stderr
     assert not list(out.glob("*.vtu"))
+
+
+def test_a_scene_too_large_for_the_memory_is_refused_before_allocation(tmp_path):
+    started = time.perf_counter()
+    proc = run_cli("run", REPO / "sample_scenes" / "dam_break.toml", "--out", tmp_path / "big", "--frames", "1", "--device", "cpu", "--set", "particles.spacing=0.0005")
+    assert_bad_input(proc, "GiB", "particles.spacing")
+    assert time.perf_counter() - started < 60  # refused up front, not after building 10^9 particles
