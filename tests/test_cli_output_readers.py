@@ -9,11 +9,9 @@ from __future__ import annotations
 
 import json
 import os
-import select
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +26,7 @@ COMPONENTS = {"velocity": 3, "speed": 1, "density": 1, "pressure": 1, "id": 1}
 
 PVPYTHON = shutil.which("pvpython")
 PVBATCH = shutil.which("pvbatch")
-XVFB = shutil.which("Xvfb")
+from xvfb import XVFB, xvfb_server
 
 
 @pytest.fixture(scope="module")
@@ -175,60 +173,14 @@ def test_paraview_pvpython_reads_every_frame_and_field(run, tmp_path):
 # --------------------------------------------------------------------------- headless screenshot
 
 
-def _free_display() -> int:
-    for number in range(90, 200):
-        if not Path(f"/tmp/.X{number}-lock").exists() and not Path(f"/tmp/.X11-unix/X{number}").exists():
-            return number
-    raise RuntimeError("no free X display number in 90..199")
-
-
 @pytest.fixture
 def xvfb():
-    """Start one Xvfb for the test; yield its DISPLAY string; stop it afterwards.
-
-    ``-displayfd`` makes Xvfb write its display number once it accepts
-    connections (the socket file appears a little earlier). ``-noreset`` keeps
-    it from resetting when pvbatch closes its first connection, which would
-    make pvbatch's next connection fail now and then ("bad X server
-    connection"). The pipe stays open while the server runs: Xvfb dies if it
-    cannot write to it.
-    """
-    proc = ready_r = None
-    for _attempt in range(5):
-        number = _free_display()
-        ready_r, ready_w = os.pipe()
-        proc = subprocess.Popen(
-            [XVFB, f":{number}", "-screen", "0", "1024x768x24", "-nolisten", "tcp", "-noreset", "-displayfd", str(ready_w)],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, pass_fds=(ready_w,),
-        )
-        os.close(ready_w)
-        answer = b""
-        deadline = time.monotonic() + 20
-        while answer.strip() != str(number).encode() and proc.poll() is None and time.monotonic() < deadline:
-            readable, _, _ = select.select([ready_r], [], [], 0.2)
-            if readable:
-                chunk = os.read(ready_r, 64)
-                if not chunk:
-                    break
-                answer += chunk
-        if proc.poll() is None and answer.strip() == str(number).encode():
-            break
-        proc.kill()
-        proc.wait()
-        os.close(ready_r)
-        proc = ready_r = None
-    if proc is None:
-        pytest.fail("Xvfb did not start")
+    """One Xvfb for the test (see tests/xvfb.py); yields its DISPLAY string."""
     try:
-        yield f":{number}"
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        os.close(ready_r)
+        with xvfb_server(screen="1024x768x24", first_display=90) as display:
+            yield display
+    except RuntimeError as err:
+        pytest.fail(str(err))
 
 
 PV_SHOT_SCRIPT = r"""

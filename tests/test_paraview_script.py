@@ -9,11 +9,9 @@ Skipped only where pvbatch / pvpython or Xvfb is not installed.
 from __future__ import annotations
 
 import os
-import select
 import shutil
 import subprocess
 import sys
-import time
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
@@ -23,7 +21,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PVBATCH = shutil.which("pvbatch")
 PVPYTHON = shutil.which("pvpython")
-XVFB = shutil.which("Xvfb")
+from xvfb import XVFB, xvfb_server
 FIELD = "vorticity_normal_magnitude"
 
 needs_paraview = pytest.mark.skipif(PVBATCH is None or XVFB is None, reason="pvbatch (ParaView) or Xvfb is not on PATH")
@@ -60,39 +58,14 @@ def run(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def xvfb():
-    """One Xvfb for the module (``-displayfd``: it says when it accepts connections; ``-noreset``: it survives pvbatch's exits)."""
+    """One Xvfb for the module (see tests/xvfb.py)."""
     if XVFB is None:
         pytest.skip("Xvfb is not on PATH")
-    for _attempt in range(5):
-        number = next(n for n in range(120, 250) if not Path(f"/tmp/.X{n}-lock").exists() and not Path(f"/tmp/.X11-unix/X{n}").exists())
-        ready_r, ready_w = os.pipe()
-        proc = subprocess.Popen([XVFB, f":{number}", "-screen", "0", "1280x1024x24", "-nolisten", "tcp", "-noreset", "-displayfd", str(ready_w)],
-                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, pass_fds=(ready_w,))
-        os.close(ready_w)
-        answer, deadline = b"", time.monotonic() + 20
-        while answer.strip() != str(number).encode() and proc.poll() is None and time.monotonic() < deadline:
-            if select.select([ready_r], [], [], 0.2)[0]:
-                chunk = os.read(ready_r, 64)
-                if not chunk:
-                    break
-                answer += chunk
-        if proc.poll() is None and answer.strip() == str(number).encode():
-            break
-        proc.kill()
-        proc.wait()
-        os.close(ready_r)
-    else:
-        pytest.fail("Xvfb did not start")
     try:
-        yield f":{number}"
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        os.close(ready_r)
+        with xvfb_server(screen="1280x1024x24", first_display=120) as display:
+            yield display
+    except RuntimeError as err:
+        pytest.fail(str(err))
 
 
 def test_the_script_ships_in_the_package():
