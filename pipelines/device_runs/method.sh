@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# GPU: the paper's method vs the conventional solver (Table 1), the scenes at the paper's counts and 10x, 1M runs.
+# GPU: the paper's method vs the conventional solver (Table 1) at the paper's counts, then at 10x.
+#   bash pipelines/device_runs/method.sh          # everything
+#   bash pipelines/device_runs/method.sh short    # Table 1 at the paper's counts and a profile only (tight lease)
 set -uo pipefail
 export PYTHONPATH=$PWD:${TMPDIR:-/tmp}/warp_site:${PYTHONPATH:-}
 export PYTHONUNBUFFERED=1
@@ -15,6 +17,7 @@ b sample_scenes/dam_break.toml --frames 149 --warmup 1 --label table1_dam24k_met
 b sample_scenes/stream.toml --frames 149 --warmup 1 $OFF --label table1_stream45k_conventional
 b sample_scenes/stream.toml --frames 149 --warmup 1 --label table1_stream45k_method
 b sample_scenes/dam_break.toml --frames 3 --warmup 1 --profile --label dam24k_method_profile
+[ "${1:-}" = "short" ] && exit 0
 # 10x the paper's counts
 b sample_scenes/dam_break.toml --frames 20 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional
 b sample_scenes/dam_break.toml --frames 20 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method
