@@ -107,6 +107,15 @@ def build_neighbor_list(
     out.count[i] = n
 
 
+FLUID_NEIGHBORS_AT_2D = 96  # list capacity per particle at H = 2d (33 on the rest lattice)
+BOUNDARY_SELF_NEIGHBORS_AT_2D = 128  # boundary-boundary lists (psi_b), denser surface sampling
+
+
+def list_capacity(support_factor: float, at_2d: int = FLUID_NEIGHBORS_AT_2D) -> int:
+    """Neighbour-list capacity for support H = support_factor x spacing (scales with (H / 2d)^3)."""
+    return int(at_2d * (support_factor / 2.0) ** 3)
+
+
 class NeighborSearch:
     """A hash grid over ``source`` points and the neighbour list of ``query`` points.
 
@@ -120,14 +129,18 @@ class NeighborSearch:
         Search radius [m] (the kernel support H).
     periodic : bool
         Whether any axis is periodic (image queries are compiled in at run time).
+    grid : wp.HashGrid, optional
+        Share another search's grid instead of allocating one.
     """
 
-    def __init__(self, *, capacity: int, max_neighbors: int, radius: float, periodic: bool, device, grid_dim: int = 128):
+    def __init__(self, *, capacity: int, max_neighbors: int, radius: float, periodic: bool, device, grid_dim: int = 128, grid=None):
         self.radius = float(radius)
         self.use_images = 1 if periodic else 0
         self.device = device
-        self.grid = wp.HashGrid(grid_dim, grid_dim, grid_dim, device=device)
-        self.grid.reserve(max(capacity, 1))
+        if grid is None:  # else: query an existing grid (built by its owner)
+            grid = wp.HashGrid(grid_dim, grid_dim, grid_dim, device=device)
+            grid.reserve(max(capacity, 1))
+        self.grid = grid
         self.lists = NeighborList()
         self.lists.count = wp.zeros(max(capacity, 1), dtype=wp.int32, device=device)
         self.lists.index = wp.zeros(max(capacity, 1) * max_neighbors, dtype=wp.int32, device=device)

@@ -35,7 +35,7 @@ from .density import compute_boundary_psi, compute_density
 from .forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY, compute_accelerations, pressure_accelerations
 from .frame import Frame
 from .model import WALL_LAYERS, Model, expected_max_speed
-from .neighbors import NeighborSearch
+from .neighbors import BOUNDARY_SELF_NEIGHBORS_AT_2D, NeighborSearch, list_capacity
 from .pressure.pcisph import add_arrays, correct_pressure, predict_positions
 from .pressure.wcsph import tait_params, tait_pressure
 from .scene import Scene
@@ -46,9 +46,9 @@ from .state import State
 
 def estimated_bytes(capacity: int, boundary: int, scene: Scene) -> int:
     """Device memory a run allocates: state, two neighbour lists, solver scratch, turbulence arrays, boundary."""
-    sf3 = (scene.particles.support_factor / 2.0) ** 3
+    sf = scene.particles.support_factor
     per = 9 * 12 + 3 * 4  # State: 7 vec3 + rho, pressure, ids (+ scalars)
-    per += 2 * (4 + int(96 * sf3) * 4)  # fluid-fluid and fluid-boundary neighbour lists
+    per += 2 * (4 + list_capacity(sf) * 4)  # fluid-fluid and fluid-boundary neighbour lists
     per += 40 if scene.solver.method == "pcisph" else 0  # x*, rho*, a_np, a_p
     per += 12 if scene.solver.particle_shifting > 0 else 0
     t = scene.turbulence
@@ -59,7 +59,7 @@ def estimated_bytes(capacity: int, boundary: int, scene: Scene) -> int:
                 per += 36 + (12 + 12 + 36 + 12 if name == "small" else 0) + (12 if name == "large" else 0)
     if scene.domain.open_faces or scene.domain.open_top:
         per += 4 * 3 + 12 + 4
-    return capacity * per + boundary * (12 + 4 + 4 + int(128 * sf3) * 4) + 64 * 2**20  # + hash grids, slack
+    return capacity * per + boundary * (12 + 4 + 4 + list_capacity(sf, BOUNDARY_SELF_NEIGHBORS_AT_2D) * 4) + 64 * 2**20  # + hash grids, slack
 
 
 def _check_memory(device, capacity: int, boundary: int, scene: Scene) -> None:
@@ -153,7 +153,6 @@ class Simulation:
         _check_memory(self.device, max(lattice_estimate, scene.particles.capacity), 0, scene)  # before any host lattice is built
         fluid_x, fluid_v = self._initial_fluid()
         self.boundary_x = self._boundary_particles()
-        self.removed_overlaps = 0
         n0 = len(fluid_x)
         n = required_capacity(scene, n0)
         _check_memory(self.device, n, len(self.boundary_x), scene)
@@ -161,15 +160,14 @@ class Simulation:
         self.state.load(fluid_x, fluid_v, np.arange(n0, dtype=np.int32))
         self.sources = ParticleSources(scene, self.state, self.device)
 
-        d = self.model.spacing
-        sf3 = (scene.particles.support_factor / 2.0) ** 3
         periodic = any(self.model.periodic)
-        self.fluid_nb = NeighborSearch(capacity=n, max_neighbors=int(96 * sf3), radius=self.model.support, periodic=periodic, device=self.device)
+        max_nb = list_capacity(scene.particles.support_factor)
+        self.fluid_nb = NeighborSearch(capacity=n, max_neighbors=max_nb, radius=self.model.support, periodic=periodic, device=self.device)
         self.has_boundary = len(self.boundary_x) > 0
         nb = max(len(self.boundary_x), 1)
         self.bx = wp.array(self.boundary_x.astype(np.float32) if self.has_boundary else np.zeros((1, 3), np.float32), dtype=wp.vec3, device=self.device)
         self.bpsi = wp.zeros(nb, dtype=float, device=self.device)
-        self.bnd_nb = NeighborSearch(capacity=n, max_neighbors=int(96 * sf3), radius=self.model.support, periodic=periodic, device=self.device)
+        self.bnd_nb = NeighborSearch(capacity=n, max_neighbors=max_nb, radius=self.model.support, periodic=periodic, device=self.device)
         if self.has_boundary:
             self._init_boundary_psi(periodic)
         else:
@@ -308,10 +306,15 @@ class Simulation:
 
     def _init_boundary_psi(self, periodic: bool) -> None:
         nb = len(self.boundary_x)
-        sf3 = (self.scene.particles.support_factor / 2.0) ** 3
         self.bnd_nb.build_grid(self.bx)
-        self_search = NeighborSearch(capacity=nb, max_neighbors=int(128 * sf3), radius=self.model.support, periodic=periodic, device=self.device)
-        self_search.grid = self.bnd_nb.grid
+        self_search = NeighborSearch(
+            capacity=nb,
+            max_neighbors=list_capacity(self.scene.particles.support_factor, BOUNDARY_SELF_NEIGHBORS_AT_2D),
+            radius=self.model.support,
+            periodic=periodic,
+            device=self.device,
+            grid=self.bnd_nb.grid,
+        )
         self_search.query(self.bx, self.bx, nb, self.params)
         wp.launch(compute_boundary_psi, dim=nb, inputs=[self.bx, self_search.lists, self.params, self.bpsi], device=self.device)
         if int(self_search.overflow.numpy()[0]) > 0:
@@ -481,7 +484,10 @@ class Simulation:
         x = self.state.x.numpy()[: self.state.count]
         lo = np.asarray(self.model.domain_lo) - 2.0 * self.model.support
         hi = np.asarray(self.model.domain_hi) + 2.0 * self.model.support
-        outside = (~np.isfinite(x).all(axis=1)) | ((x < lo) | (x > hi))[:, [not p for p in self.model.periodic]].any(axis=1)
+        # the drift kernel's escape test: non-periodic axes, open (outflow) faces excepted
+        below = (x < lo) & ~np.asarray(self.model.open_lo) & ~np.asarray(self.model.periodic)
+        above = (x > hi) & ~np.asarray(self.model.open_hi) & ~np.asarray(self.model.periodic)
+        outside = (~np.isfinite(x).all(axis=1)) | (below | above).any(axis=1)
         flags = np.array(flags).copy()
         if flags[FLAG_OUTSIDE]:
             flags[FLAG_OUTSIDE] = max(int(outside.sum()), 1)
