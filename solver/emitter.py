@@ -248,7 +248,7 @@ class ParticleSources:
         dom = self.scene.domain
         wp.launch(keep_mask, dim=n, inputs=[s.x, wp.vec3(*dom.lo), wp.vec3(*dom.hi), self.open_lo, self.open_hi, margin, self.keep], device=self.device)
         wp.utils.array_scan(self.keep[:n], self.slot[:n], inclusive=False)
-        kept = int(self.slot.numpy()[n - 1] + self.keep.numpy()[n - 1])
+        kept = int(self.slot[n - 1 : n].numpy()[0] + self.keep[n - 1 : n].numpy()[0])  # read two ints, not two arrays
         if kept == n:
             return 0
         for arr in [s.x, s.v_half, s.v_half_prev, s.u, s.accel, s.accel_prev, *self.extra_vec3()]:
