@@ -1,12 +1,20 @@
 """Speed benchmark: steps/s and particle-steps/s of a scene on a device, after warm-up, synchronised.
 
+    turbsph bench speed [--sizes 24k,250k,1M,4M] [--variants conventional,method] [--device cuda]
+        [--profile] [--json FILE] [--markdown FILE]           # the dam-break size sweep (issue 6/7)
     python -m pipelines.bench_speed SCENE [--device cuda] [--frames 5] [--warmup 1] [--set k=v ...]
-        [--profile] [--json FILE] [--label NAME]
+        [--profile] [--json FILE] [--label NAME]               # one scene, whole frames (Table 1 style)
 
-Prints one table row per run and writes JSON (device name, particle counts,
-steps, seconds, per-pass seconds when --profile). Compilation and the first
-frame are excluded (warm-up). Imports no VTK, so it runs where only Warp and
-numpy are installed (the GPU machine).
+The sweep scales the scene's particle spacing to each target count, times
+fixed batches of steps (after warm-up steps, synchronised) until at least
+``--min-seconds`` of wall time have passed, then, with ``--profile``, times
+each pass separately (a device synchronisation after every pass, so the
+breakdown's sum is larger than the unprofiled step) and the frame snapshot
+(device-to-host copy of the output arrays, the only output work on the
+stepping thread; the VTK write runs on a background thread). Memory per
+particle is the Warp memory pool's high-water mark over the particle capacity
+on CUDA, and the allocation estimate on the CPU. Compilation is excluded.
+Imports no VTK, so it runs where only Warp and numpy are installed.
 """
 
 from __future__ import annotations
@@ -67,6 +75,199 @@ def run_benchmark(scene_path: str, *, device: str, frames: int, warmup: int, ove
         "python": platform.python_version(),
         "warp": wp.config.version,
     }
+
+
+
+
+CONVENTIONAL = ("turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0")
+DEFAULT_SWEEP_SCENE = "sample_scenes/dam_break.toml"
+
+
+def parse_count(text: str) -> int:
+    """'24k' -> 24000, '1M' -> 1000000, '250000' -> 250000."""
+    t = text.strip().lower().replace("_", "")
+    scale = {"k": 1_000, "m": 1_000_000}.get(t[-1:], 1)
+    try:
+        value = float(t[:-1] if scale > 1 else t) * scale
+    except ValueError:
+        raise ValueError(f"--sizes: {text!r} is not a particle count (e.g. 24k, 1M)") from None
+    if value < 1:
+        raise ValueError(f"--sizes: {text!r} must be at least 1 particle")
+    return int(round(value))
+
+
+def fluid_lattice_count(scene) -> int:
+    """Particles the scene's fluid blocks hold on its lattice (before overlap removal)."""
+    from solver.geometry import fill_box
+
+    return int(sum(len(fill_box(b.lo, b.hi, scene.particles.spacing)) for b in scene.fluid_blocks))
+
+
+def spacing_for_count(scene_path: str, target: int, overrides=()) -> tuple[float, int]:
+    """The particle spacing whose fluid lattice is closest to ``target`` particles, and that count."""
+    from solver.scene import load_scene
+
+    base = load_scene(scene_path, list(overrides))
+    n0 = fluid_lattice_count(base)
+    if n0 == 0:
+        raise ValueError(f"{scene_path}: no fluid blocks to scale")
+    spacing = base.particles.spacing * (n0 / target) ** (1.0 / 3.0)
+    best = None
+    for trial in (spacing * f for f in (0.995, 1.0, 1.005)):
+        n = fluid_lattice_count(load_scene(scene_path, [*overrides, f"particles.spacing={trial:.8g}"]))
+        if best is None or abs(n - target) < abs(best[1] - target):
+            best = (float(f"{trial:.8g}"), n)
+    return best
+
+
+def time_steps(sim, *, warmup_steps: int, batch: int, min_seconds: float) -> tuple[int, float]:
+    """Run ``warmup_steps``, then batches of ``batch`` steps until ``min_seconds``; (steps, seconds), synchronised."""
+    import warp as wp
+
+    for _ in range(warmup_steps):
+        sim.step()
+    wp.synchronize_device(sim.device)
+    steps, t0 = 0, time.perf_counter()
+    while True:
+        for _ in range(batch):
+            sim.step()
+        steps += batch
+        wp.synchronize_device(sim.device)
+        seconds = time.perf_counter() - t0
+        if seconds >= min_seconds:
+            return steps, seconds
+
+
+def measure_size(scene_path: str, *, target: int, variant: str, device: str, warmup_steps: int, batch: int,
+                 min_seconds: float, profile: bool, overrides=()) -> dict:
+    """One row of the sweep: the scene at ``target`` particles, conventional or the full method."""
+    import numpy as np
+    import warp as wp
+
+    from solver.scene import load_scene
+    from solver.simulation import Simulation, estimated_bytes
+
+    spacing, lattice = spacing_for_count(scene_path, target, overrides)
+    extra = [*overrides, f"particles.spacing={spacing}", *(CONVENTIONAL if variant == "conventional" else ())]
+    scene = load_scene(scene_path, extra)
+    dev = wp.get_device(device)
+    pooled = dev.is_cuda and wp.is_mempool_enabled(dev)
+    before = wp.get_mempool_used_mem_current(dev) if pooled else 0
+    t0 = time.perf_counter()
+    sim = Simulation(scene, device=device)
+    sim.state.frame_end.assign(np.array([1.0e30], dtype=np.float64))  # free-running steps: no frame-time clamp
+    setup_s = time.perf_counter() - t0
+    steps, seconds = time_steps(sim, warmup_steps=warmup_steps, batch=batch, min_seconds=min_seconds)
+    stats = sim.reset_stats()
+    n = sim.particle_count
+    capacity = sim.state.capacity
+    if pooled:
+        high = wp.get_mempool_used_mem_high(dev) - before
+        bytes_per_particle, memory_source = high / capacity, "measured (Warp mempool high-water mark)"
+    else:
+        bytes_per_particle = estimated_bytes(capacity, len(sim.boundary_x), scene) / capacity
+        memory_source = "estimated (allocation model)"
+    row = {
+        "scene": scene.name, "variant": variant, "method": scene.solver.method, "target": target, "spacing": spacing,
+        "fluid_particles": n, "boundary_particles": int(len(sim.boundary_x)), "device": str(sim.device),
+        "device_name": getattr(sim.device, "name", str(sim.device)), "steps": steps, "wall_seconds": seconds,
+        "ms_per_step": 1e3 * seconds / steps, "steps_per_second": steps / seconds,
+        "particle_steps_per_second": steps * n / seconds,
+        "pressure_iterations_per_step": stats.pressure_iterations / max(stats.steps, 1),
+        "bytes_per_particle": bytes_per_particle, "memory_source": memory_source, "setup_seconds": setup_s,
+        "simulated_seconds": sim.time,
+    }
+    if profile:
+        sim.profile = True
+        sim.reset_stats()
+        profiled_steps = max(5, min(steps, 50))
+        for _ in range(profiled_steps):
+            sim.step()
+        wp.synchronize_device(sim.device)
+        stats = sim.reset_stats()
+        row["pass_ms_per_step"] = {k: 1e3 * v / profiled_steps for k, v in stats.pass_seconds.items()}
+        sim.profile = False
+        t0 = time.perf_counter()
+        for _ in range(3):
+            sim.frame()
+        row["frame_snapshot_ms"] = 1e3 * (time.perf_counter() - t0) / 3
+    del sim
+    return row
+
+
+def sweep_markdown(rows) -> str:
+    """The sweep as a Markdown table (and a per-pass table when profiled)."""
+    lines = [
+        "| variant | solver | device | particles | ms/step | steps/s | particle-steps/s | PCISPH iter/step | bytes/particle | frame snapshot ms |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        snap = f"{r['frame_snapshot_ms']:.1f}" if "frame_snapshot_ms" in r else ""
+        lines.append(
+            f"| {r['variant']} | {r['method']} | {r['device_name']} | {r['fluid_particles']:,} | {r['ms_per_step']:.3f} | "
+            f"{r['steps_per_second']:,.1f} | {r['particle_steps_per_second']:.3e} | {r['pressure_iterations_per_step']:.2f} | "
+            f"{r['bytes_per_particle']:,.0f} | {snap} |"
+        )
+    profiled = [r for r in rows if r.get("pass_ms_per_step")]
+    if profiled:
+        names = sorted({k for r in profiled for k in r["pass_ms_per_step"]}, key=lambda k: -max(r["pass_ms_per_step"].get(k, 0) for r in profiled))
+        lines += ["", "Per pass (ms/step, each pass synchronised):", "",
+                  "| pass | " + " | ".join(f"{r['variant']} {r['fluid_particles'] / 1e6:.2g}M" for r in profiled) + " |",
+                  "|---|" + "---:|" * len(profiled)]
+        for k in names:
+            lines.append(f"| {k} | " + " | ".join(f"{r['pass_ms_per_step'].get(k, 0.0):.3f}" for r in profiled) + " |")
+    return "\n".join(lines)
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--scene", default=DEFAULT_SWEEP_SCENE, help=f"scene to scale (default {DEFAULT_SWEEP_SCENE})")
+    ap.add_argument("--sizes", default="24k,250k,1M,4M", help="target fluid particle counts (default 24k,250k,1M,4M)")
+    ap.add_argument("--variants", default="conventional,method", help="conventional (turbulence off) and/or method (the scene's turbulence)")
+    ap.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
+    ap.add_argument("--warmup-steps", type=int, default=20)
+    ap.add_argument("--batch", type=int, default=20, help="steps per timed batch (default 20)")
+    ap.add_argument("--min-seconds", type=float, default=2.0, help="time batches until this much wall time (default 2)")
+    ap.add_argument("--profile", action="store_true", help="also time each pass and the frame snapshot")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="extra scene override, e.g. solver.method=wcsph")
+    ap.add_argument("--json", help="write the rows here (JSON)")
+    ap.add_argument("--markdown", help="write the table here (Markdown)")
+
+
+def run_sweep(args) -> int:
+    import warp as wp
+
+    wp.config.quiet = True
+    from solver.simulation import default_device
+
+    device = args.device or default_device()
+    try:
+        sizes = [parse_count(t) for t in args.sizes.split(",") if t.strip()]
+    except ValueError as err:
+        print(f"turbsph: error: {err}", file=sys.stderr)
+        return 2
+    variants = [v for v in args.variants.split(",") if v]
+    for v in variants:
+        if v not in ("conventional", "method"):
+            print(f"turbsph: error: --variants {v!r}: use conventional and/or method", file=sys.stderr)
+            return 2
+    rows = []
+    for target in sizes:
+        for variant in variants:
+            r = measure_size(args.scene, target=target, variant=variant, device=device, warmup_steps=args.warmup_steps, batch=args.batch,
+                             min_seconds=args.min_seconds, profile=args.profile, overrides=args.overrides)
+            r.update(host=platform.node(), python=platform.python_version(), warp=wp.config.version, date=time.strftime("%Y-%m-%d"))
+            rows.append(r)
+            print(f"{variant:12s} {r['fluid_particles']:>10,} particles  {r['ms_per_step']:9.3f} ms/step  "
+                  f"{r['particle_steps_per_second']:.3e} particle-steps/s  {r['bytes_per_particle']:,.0f} B/particle", file=sys.stderr, flush=True)
+            if args.json:  # after every row: a later size that runs out of time or memory keeps the earlier ones
+                with open(args.json, "w") as fh:
+                    json.dump(rows, fh, indent=1)
+    table = sweep_markdown(rows)
+    print(table)
+    if args.markdown:
+        with open(args.markdown, "w") as fh:
+            fh.write(table + "\n")
+    return 0
 
 
 def main(argv=None) -> int:

@@ -83,6 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench_accuracy.add_arguments(bench_sub.add_parser("accuracy", help="run time against error for the validation cases"))
     from pipelines import bench_stability
 
+    from pipelines import bench_speed
+
+    bench_speed.add_arguments(bench_sub.add_parser("speed", help="particle-steps/s, per-pass time and memory per particle over scene sizes"))
+    from pipelines import bench_long_run
+
+    bench_long_run.add_arguments(bench_sub.add_parser("long-run", help="run a scene N steps; energy and health per frame"))
     bench_stability.add_arguments(bench_sub.add_parser("stability", help="largest stable CFL per solver and turbulence setting; safe confinement range"))
     add_figure_commands(sub)
     return parser
@@ -112,6 +118,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             from pipelines import bench_accuracy
 
             return bench_accuracy.run(args)
+        if args.command == "bench" and getattr(args, "bench", None) == "speed":
+            from pipelines import bench_speed
+
+            return bench_speed.run_sweep(args)
+        if args.command == "bench" and getattr(args, "bench", None) == "long-run":
+            from pipelines import bench_long_run
+
+            return bench_long_run.run_from_args(args)
         if args.command == "bench" and getattr(args, "bench", None) == "stability":
             from pipelines import bench_stability
 

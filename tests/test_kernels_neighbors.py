@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 import warp as wp
+from devices import DEVICE
 
 from solver.kernels import cubic_grad_w, cubic_grad_w_np, cubic_w, cubic_w_np, lattice_offsets
 from solver.model import SphParams
@@ -21,10 +22,10 @@ def _eval_kernel(d: wp.array(dtype=wp.vec3), H: float, w: wp.array(dtype=float),
 
 
 def _device_kernel(d: np.ndarray, H: float):
-    da = wp.array(d.astype(np.float32), dtype=wp.vec3, device="cpu")
-    w = wp.zeros(len(d), dtype=float, device="cpu")
-    g = wp.zeros(len(d), dtype=wp.vec3, device="cpu")
-    wp.launch(_eval_kernel, dim=len(d), inputs=[da, H, w, g], device="cpu")
+    da = wp.array(d.astype(np.float32), dtype=wp.vec3, device=DEVICE)
+    w = wp.zeros(len(d), dtype=float, device=DEVICE)
+    g = wp.zeros(len(d), dtype=wp.vec3, device=DEVICE)
+    wp.launch(_eval_kernel, dim=len(d), inputs=[da, H, w, g], device=DEVICE)
     return w.numpy(), g.numpy()
 
 
@@ -77,8 +78,8 @@ def test_neighbor_lists_equal_brute_force(periodic):
     lo, hi = np.zeros(3), np.array([1.0, 0.6, 0.3])
     x = rng.uniform(lo, hi, size=(3000, 3))
     radius = 0.06
-    search = NeighborSearch(capacity=len(x), max_neighbors=128, radius=radius, periodic=any(periodic), device="cpu")
-    xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device="cpu")
+    search = NeighborSearch(capacity=len(x), max_neighbors=128, radius=radius, periodic=any(periodic), device=DEVICE)
+    xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=DEVICE)
     search.build_grid(xa)
     search.query(xa, xa, len(x), _params(lo, hi, periodic))
     assert search.overflow.numpy()[0] == 0

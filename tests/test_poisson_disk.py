@@ -14,7 +14,7 @@ import warp as wp
 
 from solver.turbulence.poisson_disk import PoissonDiskSampler
 
-DEVICE = "cpu"
+from devices import DEVICE
 SPACING = 0.02  # particle lattice spacing
 VOXEL = 0.04  # occupancy voxel (about a hash-grid cell)
 R = 0.06  # minimum distance between samples

@@ -1,8 +1,11 @@
 """The paper's turbulence terms: operators against known answers, switches, and stable runs."""
 
+import os
+
 import numpy as np
 import pytest
 import warp as wp
+from devices import DEVICE
 
 from solver.scene import load_scene
 from solver.simulation import Simulation
@@ -36,13 +39,13 @@ def test_sph_curl_of_a_shear_flow_is_exact():
     # u = (S sin(2 pi y), 0, 0): omega_z = -2 pi S cos(2 pi y); interior particles, periodic box
     from solver.turbulence.vorticity import sph_curl
 
-    sim = Simulation(_lattice_scene(), device="cpu")
+    sim = Simulation(_lattice_scene(), device=DEVICE)
     sim._neighbors()
     sim._density()
     S = 1.0
     x, _ = _set_velocity(sim, lambda x: np.stack([S * np.sin(2 * np.pi * x[:, 1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1))
-    omega = wp.zeros(sim.state.capacity, dtype=wp.vec3, device="cpu")
-    wp.launch(sph_curl, dim=sim.state.count, inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, sim.params, omega], device="cpu")
+    omega = wp.zeros(sim.state.capacity, dtype=wp.vec3, device=DEVICE)
+    wp.launch(sph_curl, dim=sim.state.count, inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, sim.params, omega], device=DEVICE)
     w = omega.numpy()[: sim.state.count]
     exact = -2 * np.pi * S * np.cos(2 * np.pi * x[:, 1])
     err = np.abs(w[:, 2] - exact).max() / (2 * np.pi * S)
@@ -55,17 +58,17 @@ def test_ssv_tensor_matches_algorithm_1_and_vanishes_for_uniform_flow():
     from solver.kernels import cubic_w_np  # noqa: F401  (host twins live beside the device kernels)
     from solver.turbulence.vorticity import ssv_filter_velocity, ssv_vorticity
 
-    sim = Simulation(_lattice_scene(), device="cpu")
+    sim = Simulation(_lattice_scene(), device=DEVICE)
     sim._neighbors()
     sim._density()
     n, cap = sim.state.count, sim.state.capacity
-    arrays = {k: wp.zeros(cap, dtype=t, device="cpu") for k, t in [("ub", wp.vec3), ("up", wp.vec3), ("tau", wp.mat33), ("f", wp.vec3), ("w", wp.vec3)]}
+    arrays = {k: wp.zeros(cap, dtype=t, device=DEVICE) for k, t in [("ub", wp.vec3), ("up", wp.vec3), ("tau", wp.mat33), ("f", wp.vec3), ("w", wp.vec3)]}
     he, alpha = 2 * sim.model.support, 0.4
 
     def run():
         grid, im = sim.fluid_nb.grid.id, sim.fluid_nb.use_images
-        wp.launch(ssv_filter_velocity, n, inputs=[grid, sim.state.x, sim.state.u, sim.params, im, he, alpha, arrays["ub"], arrays["up"], arrays["tau"]], device="cpu")
-        wp.launch(ssv_vorticity, n, inputs=[sim.state.x, arrays["tau"], arrays["up"], sim.state.rho, sim.fluid_nb.lists, sim.params, arrays["f"], arrays["w"]], device="cpu")
+        wp.launch(ssv_filter_velocity, n, inputs=[grid, sim.state.x, sim.state.u, sim.params, im, he, alpha, arrays["ub"], arrays["up"], arrays["tau"]], device=DEVICE)
+        wp.launch(ssv_vorticity, n, inputs=[sim.state.x, arrays["tau"], arrays["up"], sim.state.rho, sim.fluid_nb.lists, sim.params, arrays["f"], arrays["w"]], device=DEVICE)
         return {k: v.numpy()[:n] for k, v in arrays.items()}
 
     _set_velocity(sim, lambda x: np.tile([1.0, 0.5, 0.0], (len(x), 1)))
@@ -91,7 +94,7 @@ def test_ssv_tensor_matches_algorithm_1_and_vanishes_for_uniform_flow():
 
 
 def _run(overrides, frames=4):
-    sim = Simulation(load_scene(SCENES / "quick.toml", list(overrides)), device="cpu")
+    sim = Simulation(load_scene(SCENES / "quick.toml", list(overrides)), device=DEVICE)
     for _ in range(frames):
         sim.advance_frame()
     return sim, sim.frame()
@@ -134,11 +137,11 @@ def test_instant_kernels_large_scale_vorticity_of_a_shear_wave(form, min_corr):
     from solver.turbulence.instant_kernels import InstantKernels
 
     scene = _lattice_scene(["particles.spacing=0.025", "domain.hi=[1.0,1.0,0.25]", "fluid_blocks.0.hi=[1.0,1.0,0.25]"])
-    sim = Simulation(scene, device="cpu")
+    sim = Simulation(scene, device=DEVICE)
     sim._neighbors()
     sim._density()
     cfg = load_scene(SCENES / "quick.toml", ["turbulence.large.kernel_radius_factor=2.0", f"turbulence.large.curl_form={form}"]).turbulence.large
-    ik = InstantKernels(params=sim.params, model=sim.model, settings=cfg, capacity=sim.state.capacity, periodic=True, device="cpu")
+    ik = InstantKernels(params=sim.params, model=sim.model, settings=cfg, capacity=sim.state.capacity, periodic=True, device=DEVICE)
     ik.regenerate(sim.state.x, sim.state.count, seed=3)
     centers = ik.centers_numpy()
     # Poisson-disk kernels: the minimum distance holds, the fluid volume is covered
@@ -147,8 +150,8 @@ def test_instant_kernels_large_scale_vorticity_of_a_shear_wave(form, min_corr):
     assert len(centers) > 0.3 * 0.25 / ((ik.min_distance / 2) ** 3 * 4.19)
     x, _ = _set_velocity(sim, lambda x: np.stack([np.sin(2 * np.pi * x[:, 1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1))
     n = sim.state.count
-    omega = wp.zeros(sim.state.capacity, dtype=wp.vec3, device="cpu")
-    direction = wp.zeros(sim.state.capacity, dtype=wp.vec3, device="cpu")
+    omega = wp.zeros(sim.state.capacity, dtype=wp.vec3, device=DEVICE)
+    direction = wp.zeros(sim.state.capacity, dtype=wp.vec3, device=DEVICE)
     ik.compute(sim.fluid_nb.grid.id, sim.state.x, sim.state.u, sim.state.rho, n, omega, direction)
     w = omega.numpy()[:n]
     exact = -2 * np.pi * np.cos(2 * np.pi * x[:, 1])
@@ -166,9 +169,9 @@ def test_cli_writes_vorticity_fields_and_the_kernel_series(tmp_path):
     from vtk_io import read_series
 
     repo = SCENES.parent
-    cmd = [sys.executable, "-m", "pipelines.cli", "run", str(SCENES / "quick.toml"), "--out", str(tmp_path / "run"), "--frames", "2", "--device", "cpu", "--quiet"]
+    cmd = [sys.executable, "-m", "pipelines.cli", "run", str(SCENES / "quick.toml"), "--out", str(tmp_path / "run"), "--frames", "2", "--device", DEVICE, "--quiet"]
     cmd += ["--set", "turbulence.large.k=1", "--set", "turbulence.normal.k=1", "--set", "turbulence.small.k=0.05", "--set", "turbulence.kernel_output=true"]
-    proc = subprocess.run(cmd, cwd=repo, env={"PYTHONPATH": str(repo), "PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(cmd, cwd=repo, env={**os.environ, "PYTHONPATH": os.pathsep.join([str(repo), os.environ.get("PYTHONPATH", "")])}, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     main = read_series(tmp_path / "run" / "quick.pvd")
     arrays = main.arrays(2)

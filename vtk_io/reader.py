@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import TYPE_CHECKING, Iterator, Sequence
 
 import numpy as np
-import pyvista
 from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkCommonCore import vtkStringArray
 from vtkmodules.vtkCommonDataModel import vtkUnstructuredGrid
@@ -15,6 +14,9 @@ from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
 
 from ._vtk_errors import VtkErrorCapture
 from .series import read_pvd
+
+if TYPE_CHECKING:  # pyvista is only needed to wrap frames; writing a run must not need it
+    import pyvista
 
 FieldValue = float | int | str | np.ndarray | list[str]
 
@@ -99,11 +101,11 @@ class Series:
     def __len__(self) -> int:
         return len(self.files)
 
-    def __iter__(self) -> Iterator[pyvista.UnstructuredGrid]:
+    def __iter__(self) -> Iterator["pyvista.UnstructuredGrid"]:
         for position in range(len(self)):
             yield self.frame(position)
 
-    def __getitem__(self, i: int) -> pyvista.UnstructuredGrid:
+    def __getitem__(self, i: int) -> "pyvista.UnstructuredGrid":
         return self.frame(i)
 
     def __repr__(self) -> str:
@@ -117,8 +119,10 @@ class Series:
         """Read frame ``i`` as a plain vtkUnstructuredGrid."""
         return read_vtu(self._file(i))
 
-    def frame(self, i: int) -> pyvista.UnstructuredGrid:
+    def frame(self, i: int) -> "pyvista.UnstructuredGrid":
         """Read frame ``i`` (negative indices count from the end) as a pyvista grid."""
+        import pyvista
+
         return pyvista.wrap(self.vtk_frame(i))
 
     def arrays(self, i: int) -> dict[str, np.ndarray]:
