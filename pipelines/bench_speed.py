@@ -124,13 +124,13 @@ def time_steps(sim, *, warmup_steps: int, batch: int, min_seconds: float) -> tup
     """Run ``warmup_steps``, then batches of ``batch`` steps until ``min_seconds``; (steps, seconds), synchronised."""
     import warp as wp
 
-    for _ in range(warmup_steps):
-        sim.step()
+    sim.run_steps(warmup_steps)
+    sim.run_steps(warmup_steps)  # the graph path captures on its second call
     wp.synchronize_device(sim.device)
+    sim.reset_stats()
     steps, t0 = 0, time.perf_counter()
     while True:
-        for _ in range(batch):
-            sim.step()
+        sim.run_steps(batch)
         steps += batch
         wp.synchronize_device(sim.device)
         seconds = time.perf_counter() - t0
@@ -139,7 +139,7 @@ def time_steps(sim, *, warmup_steps: int, batch: int, min_seconds: float) -> tup
 
 
 def measure_size(scene_path: str, *, target: int, variant: str, device: str, warmup_steps: int, batch: int,
-                 min_seconds: float, profile: bool, overrides=()) -> dict:
+                 min_seconds: float, profile: bool, overrides=(), graph=None) -> dict:
     """One row of the sweep: the scene at ``target`` particles, conventional or the full method."""
     import numpy as np
     import warp as wp
@@ -154,7 +154,7 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
     pooled = dev.is_cuda and wp.is_mempool_enabled(dev)
     before = wp.get_mempool_used_mem_current(dev) if pooled else 0
     t0 = time.perf_counter()
-    sim = Simulation(scene, device=device)
+    sim = Simulation(scene, device=device, graph=graph)
     sim.state.frame_end.assign(np.array([1.0e30], dtype=np.float64))  # free-running steps: no frame-time clamp
     setup_s = time.perf_counter() - t0
     steps, seconds = time_steps(sim, warmup_steps=warmup_steps, batch=batch, min_seconds=min_seconds)
@@ -175,6 +175,7 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
         "particle_steps_per_second": steps * n / seconds,
         "pressure_iterations_per_step": stats.pressure_iterations / max(stats.steps, 1),
         "bytes_per_particle": bytes_per_particle, "memory_source": memory_source, "setup_seconds": setup_s,
+        "graph": sim.use_graph,
         "simulated_seconds": sim.time,
     }
     if profile:
@@ -198,21 +199,24 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
 def sweep_markdown(rows) -> str:
     """The sweep as a Markdown table (and a per-pass table when profiled)."""
     lines = [
-        "| variant | solver | device | particles | ms/step | steps/s | particle-steps/s | PCISPH iter/step | bytes/particle | frame snapshot ms |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| variant | loop | solver | device | particles | ms/step | steps/s | particle-steps/s | PCISPH iter/step | bytes/particle | frame snapshot ms |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
+        if "error" in r:
+            lines.append(f"| {r['variant']} | | | | {r['target']:,} (target) | failed: {r['error'][:120]} | | | | | |")
+            continue
         snap = f"{r['frame_snapshot_ms']:.1f}" if "frame_snapshot_ms" in r else ""
         lines.append(
-            f"| {r['variant']} | {r['method']} | {r['device_name']} | {r['fluid_particles']:,} | {r['ms_per_step']:.3f} | "
+            f"| {r['variant']} | {'graph' if r.get('graph') else 'host'} | {r['method']} | {r['device_name']} | {r['fluid_particles']:,} | {r['ms_per_step']:.3f} | "
             f"{r['steps_per_second']:,.1f} | {r['particle_steps_per_second']:.3e} | {r['pressure_iterations_per_step']:.2f} | "
             f"{r['bytes_per_particle']:,.0f} | {snap} |"
         )
-    profiled = [r for r in rows if r.get("pass_ms_per_step")]
+    profiled = [r for r in rows if r.get("pass_ms_per_step")]  # failed rows have none
     if profiled:
         names = sorted({k for r in profiled for k in r["pass_ms_per_step"]}, key=lambda k: -max(r["pass_ms_per_step"].get(k, 0) for r in profiled))
         lines += ["", "Per pass (ms/step, each pass synchronised):", "",
-                  "| pass | " + " | ".join(f"{r['variant']} {r['fluid_particles'] / 1e6:.2g}M" for r in profiled) + " |",
+                  "| pass | " + " | ".join(f"{r['variant']} {r['fluid_particles'] / 1e6:.3g}M" for r in profiled) + " |",
                   "|---|" + "---:|" * len(profiled)]
         for k in names:
             lines.append(f"| {k} | " + " | ".join(f"{r['pass_ms_per_step'].get(k, 0.0):.3f}" for r in profiled) + " |")
@@ -224,6 +228,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--sizes", default="24k,250k,1M,4M", help="target fluid particle counts (default 24k,250k,1M,4M)")
     ap.add_argument("--variants", default="conventional,method", help="conventional (turbulence off) and/or method (the scene's turbulence)")
     ap.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
+    ap.add_argument("--loops", default="auto", help="auto (the device's default), graph (captured frame/step graphs), host (host loop), or a list: graph,host")
     ap.add_argument("--warmup-steps", type=int, default=20)
     ap.add_argument("--batch", type=int, default=20, help="steps per timed batch (default 20)")
     ap.add_argument("--min-seconds", type=float, default=2.0, help="time batches until this much wall time (default 2)")
@@ -237,7 +242,8 @@ def run_sweep(args) -> int:
     import warp as wp
 
     wp.config.quiet = True
-    from solver.simulation import default_device
+    from solver.scene import SceneError
+    from solver.simulation import SimulationError, default_device
 
     device = args.device or default_device()
     try:
@@ -250,14 +256,25 @@ def run_sweep(args) -> int:
         if v not in ("conventional", "method"):
             print(f"turbsph: error: --variants {v!r}: use conventional and/or method", file=sys.stderr)
             return 2
+    loops = [v for v in args.loops.split(",") if v]
+    for v in loops:
+        if v not in ("auto", "graph", "host"):
+            print(f"turbsph: error: --loops {v!r}: use auto, graph and/or host", file=sys.stderr)
+            return 2
     rows = []
     for target in sizes:
-        for variant in variants:
-            r = measure_size(args.scene, target=target, variant=variant, device=device, warmup_steps=args.warmup_steps, batch=args.batch,
-                             min_seconds=args.min_seconds, profile=args.profile, overrides=args.overrides)
+        for variant, loop in [(v, lp) for v in variants for lp in loops]:
+            graph = {"auto": None, "graph": True, "host": False}[loop]
+            try:
+                r = measure_size(args.scene, target=target, variant=variant, device=device, warmup_steps=args.warmup_steps, batch=args.batch,
+                                 min_seconds=args.min_seconds, profile=args.profile and loop != "graph", overrides=args.overrides, graph=graph)
+            except (SimulationError, MemoryError, SceneError) as err:  # one size failing keeps the sweep going, and says why
+                print(f"{variant:12s} {target:>10,} particles  failed: {err}", file=sys.stderr, flush=True)
+                rows.append({"variant": variant, "target": target, "error": str(err)})
+                continue
             r.update(host=platform.node(), python=platform.python_version(), warp=wp.config.version, date=time.strftime("%Y-%m-%d"))
             rows.append(r)
-            print(f"{variant:12s} {r['fluid_particles']:>10,} particles  {r['ms_per_step']:9.3f} ms/step  "
+            print(f"{variant:12s} {'graph' if r['graph'] else 'host':5s} {r['fluid_particles']:>10,} particles  {r['ms_per_step']:9.3f} ms/step  "
                   f"{r['particle_steps_per_second']:.3e} particle-steps/s  {r['bytes_per_particle']:,.0f} B/particle", file=sys.stderr, flush=True)
             if args.json:  # after every row: a later size that runs out of time or memory keeps the earlier ones
                 with open(args.json, "w") as fh:

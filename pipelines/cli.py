@@ -369,7 +369,7 @@ def cmd_run(args) -> int:
         resumed = "" if ck is None else f", resumed after frame {first} (t={ck.time:.4f} s)"
         print(
             f"turbsph {_version()}: {scene.name} ({scene.solver.method}) on {sim.device}, {sim.particle_count:,} fluid + "
-            f"{len(sim.boundary_x):,} boundary particles, {frames} frames at {scene.output.frame_rate:g}/s -> {out}{resumed}",
+            f"{len(sim.boundary_x):,} boundary particles, {frames} frames at {scene.output.frame_rate:g}/s{' (graph)' if sim.use_graph else ''} -> {out}{resumed}",
             file=sys.stderr,
         )
     last_good = -1 if ck is None else first  # index of the last frame handed to the writer
@@ -511,6 +511,7 @@ def _write_run_record(out: Path, scene, sim, device: str, code: int, last_good: 
         "turbsph": _version(),
         "scene": scene_to_dict(scene),
         "device": str(sim.device),
+        "step_loop": "graph" if sim.use_graph else f"host ({sim.graph_reason})" if sim.graph_reason else "host",
         "fluid_particles": sim.particle_count,
         "boundary_particles": int(len(sim.boundary_x)),
         "frames_done": max(last_good, 0),  # the last frame written (0: only the initial state)

@@ -93,13 +93,16 @@ def drift(
     else:
         wp.atomic_max(max_speed, 0, s)
         out = bool(False)
+        leaving = bool(False)  # past an open (outflow) face: it is on its way out, whatever the other axes say
         for a in range(3):
             if p.periodic[a] == 0.0:
                 if xn[a] < p.domain_lo[a] - p.escape_margin and p.open_lo[a] == 0.0:
                     out = True
                 if xn[a] > p.domain_hi[a] + p.escape_margin and p.open_hi[a] == 0.0:
                     out = True
-        if out:
+                if (xn[a] < p.domain_lo[a] and p.open_lo[a] != 0.0) or (xn[a] > p.domain_hi[a] and p.open_hi[a] != 0.0):
+                    leaving = True
+        if out and not leaving:
             wp.atomic_add(flags, FLAG_OUTSIDE, 1)
             wp.atomic_max(flags, FLAG_BAD_PARTICLE, i)
     if i == 0:
@@ -203,3 +206,50 @@ def particle_shift(
 def apply_shift(x: wp.array(dtype=wp.vec3), shift: wp.array(dtype=wp.vec3), p: SphParams):
     i = wp.tid()
     x[i] = wrap_periodic(x[i] + shift[i], p)
+
+
+# ---------------------------------------------------------------------------
+# device-side loop control (the CUDA-graph path: a frame is one graph launch)
+# ---------------------------------------------------------------------------
+
+
+@wp.kernel
+def frame_loop_start(
+    sim_time: wp.array(dtype=wp.float64),
+    frame_end: wp.array(dtype=wp.float64),
+    step_count: wp.array(dtype=wp.int64),
+    frame_first_step: wp.array(dtype=wp.int64),
+    keep_stepping: wp.array(dtype=wp.int32),
+):
+    """Before a frame's step loop: remember the step count; step only if the frame time is still ahead."""
+    frame_first_step[0] = step_count[0]
+    keep_stepping[0] = wp.where(sim_time[0] < frame_end[0], 1, 0)
+
+
+@wp.kernel
+def frame_loop_continue(
+    last_step: wp.array(dtype=wp.int32),
+    flags: wp.array(dtype=wp.int32),
+    fluid_overflow: wp.array(dtype=wp.int32),
+    boundary_overflow: wp.array(dtype=wp.int32),
+    step_count: wp.array(dtype=wp.int64),
+    frame_first_step: wp.array(dtype=wp.int64),
+    max_steps: wp.int64,
+    keep_stepping: wp.array(dtype=wp.int32),
+):
+    """After a step: go on unless the frame time was reached, the health flags fired, or the step guard ran out.
+
+    The host's health check after the graph reads the same flags and raises the one-line message;
+    the guard (``max_steps`` per frame, from ``solver.min_dt``) keeps a collapsed step from looping forever.
+    """
+    go = 1
+    if last_step[0] != 0:
+        go = 0
+    if flags[FLAG_NONFINITE] != 0 or flags[FLAG_OUTSIDE] != 0 or flags[FLAG_DT_COLLAPSE] != 0:
+        go = 0
+    if fluid_overflow[0] != 0 or boundary_overflow[0] != 0:
+        go = 0
+    if step_count[0] - frame_first_step[0] >= max_steps:
+        flags[FLAG_DT_COLLAPSE] = 1
+        go = 0
+    keep_stepping[0] = go

@@ -244,10 +244,13 @@ def remove_overlaps(
 
 
 def fill_box(lo: ArrayLike3, hi: ArrayLike3, spacing: float) -> np.ndarray:
-    """Regular lattice ``lo + spacing * (i + 0.5)`` of all points inside ``[lo, hi)``.
+    """Regular lattice ``lo + spacing * (i + 0.5)`` whose spacing-sized cells lie inside ``[lo, hi]``.
 
-    A block of width ``W`` (a multiple of ``spacing``) gets ``round(W / spacing)``
-    particles per axis.
+    A block of width ``W`` gets ``floor(W / spacing)`` particles per axis (``W / spacing``
+    for a multiple): every particle owns a whole cell of the block, so a block that
+    spans the tank keeps the rest distance to the walls' boundary particles even when
+    its width is not a multiple of the spacing (a partly filled last cell would put
+    fluid within 0.6 spacings of the wall and start the run with a 20 % over-density).
 
     Returns
     -------
@@ -259,7 +262,7 @@ def fill_box(lo: ArrayLike3, hi: ArrayLike3, spacing: float) -> np.ndarray:
     ext = hi_v - lo_v
     if np.any(ext < 0):
         raise GeometryError(f"fill_box: hi {tuple(hi_v)} below lo {tuple(lo_v)}")
-    n = np.maximum(np.ceil(ext / s - 0.5 - 1e-9), 0).astype(np.int64)
+    n = np.maximum(np.floor(ext / s + 1e-6), 0).astype(np.int64)
     axes = [lo_v[a] + s * (np.arange(n[a]) + 0.5) for a in range(3)]
     grid = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.reshape(-1) for g in grid], axis=1).astype(np.float64)

@@ -27,6 +27,8 @@ from .advection import (
     choose_time_step,
     drift,
     extrapolate_velocity,
+    frame_loop_continue,
+    frame_loop_start,
     kick,
     apply_shift,
     particle_shift,
@@ -36,7 +38,7 @@ from .forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY, compute_acceler
 from .frame import Frame
 from .model import WALL_LAYERS, Model, expected_max_speed
 from .neighbors import BOUNDARY_SELF_NEIGHBORS_AT_2D, NeighborSearch, list_capacity
-from .pressure.pcisph import add_arrays, correct_pressure, predict_positions
+from .pressure.pcisph import add_arrays, correct_pressure, pcisph_loop_continue, pcisph_loop_start, predict_positions
 from .pressure.wcsph import tait_params, tait_pressure
 from .scene import Scene
 from .emitter import ParticleSources, required_capacity
@@ -135,14 +137,22 @@ class Simulation:
         'cpu' or 'cuda' (or 'cuda:N'); default: CUDA when present.
     profile : bool
         Synchronise after every pass and accumulate per-pass wall time in
-        ``stats.pass_seconds`` (for benchmarks; slows the step).
+        ``stats.pass_seconds`` (for benchmarks; slows the step; always the host loop).
+    graph : bool, optional
+        Run each frame as one captured graph: the step loop and the PCISPH
+        iterations become device-side ``wp.capture_while`` loops, so a frame
+        costs one launch and one host synchronisation instead of dozens of
+        launches and a read per PCISPH iteration. Default: on for CUDA
+        devices, off on the CPU (the reference path). Scenes with emitters
+        always use the host loop (emission is scheduled on the host).
     """
 
-    def __init__(self, scene: Scene, *, device: Optional[str] = None, profile: bool = False):
+    def __init__(self, scene: Scene, *, device: Optional[str] = None, profile: bool = False, graph: Optional[bool] = None):
         wp.init()
         self.scene = scene
         self.device = wp.get_device(device or default_device())
         self.profile = profile
+        self.graph_requested = self.device.is_cuda if graph is None else bool(graph)
         self.model = Model.from_scene(scene)
         self.params = self.model.params()
         self.stats = StepStats()
@@ -208,6 +218,7 @@ class Simulation:
         self.terms_full = int(TERM_PRESSURE) | visc | int(TERM_GRAVITY)
         self.terms_nonpressure = visc | int(TERM_GRAVITY)
         self.passes: list[tuple[str, Callable[[], None]]] = self._build_passes()
+        self._init_graph_path()
         # density and pressure of the initial state, so frame 0 carries real fields
         self._neighbors()
         self._density()
@@ -322,12 +333,14 @@ class Simulation:
 
     # ------------------------------------------------------------------ the step
 
-    def _build_passes(self) -> list[tuple[str, Callable[[], None]]]:
+    def _build_passes(self, device_loops: bool = False) -> list[tuple[str, Callable[[], None]]]:
+        """The step as named passes; ``device_loops``: PCISPH iterates in a device-side loop (graph path)."""
         passes = [("time step", self._time_step), ("neighbors", self._neighbors), ("density", self._density)]
         if self.method == "wcsph":
             passes += [("pressure (Tait)", self._equation_of_state), ("velocity at t", self._extrapolate), ("forces", self._forces_wcsph)]
         else:
-            passes += [("velocity at t", self._extrapolate), ("non-pressure forces", self._forces_nonpressure), ("pressure (PCISPH)", self._pcisph_solve)]
+            pcisph = self._pcisph_solve_device_loop if device_loops else self._pcisph_solve
+            passes += [("velocity at t", self._extrapolate), ("non-pressure forces", self._forces_nonpressure), ("pressure (PCISPH)", pcisph)]
         passes += [("kick", self._kick)]
         passes += self.turbulence.passes()
         if self.scene.emitters:
@@ -411,6 +424,34 @@ class Simulation:
         self.stats.max_density_error = max(self.stats.max_density_error, mean_err)
         self.last_pcisph = (iterations, mean_err, max_err)
 
+    def _pcisph_iteration(self):
+        s, n = self.state, self.state.count
+        cfg = self.scene.solver.pcisph
+        self.error_stats.zero_()
+        self._launch(predict_positions, n, [s.x, s.v_half, self.accel_np, self.accel_p, s.dt, self.x_pred])
+        self._launch(
+            correct_pressure,
+            n,
+            [self.x_pred, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.model.pcisph_delta_dt2, s.dt,
+             1 if cfg.clamp_negative_pressure else 0, self.rho_pred, s.pressure, self.error_stats],
+        )
+        self._launch(pressure_accelerations, n, [s.x, self.rho_pred, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.accel_p])
+        self._launch(
+            pcisph_loop_continue,
+            1,
+            [self.error_stats, n, cfg.min_iterations, cfg.max_iterations, cfg.max_density_error, cfg.max_peak_density_error,
+             self.pcisph_iteration, self.pcisph_totals, self.pcisph_keep_iterating],
+        )
+
+    def _pcisph_solve_device_loop(self):
+        """The PCISPH iterations of :meth:`_pcisph_solve` with the convergence test on the device (graph path)."""
+        s, n = self.state, self.state.count
+        s.pressure.zero_()
+        self.accel_p.zero_()
+        self._launch(pcisph_loop_start, 1, [self.pcisph_iteration, self.pcisph_keep_iterating])
+        wp.capture_while(self.pcisph_keep_iterating, self._pcisph_iteration)
+        self._launch(add_arrays, n, [self.accel_np, self.accel_p, s.accel])
+
     def _kick(self):
         s = self.state
         self._launch(kick, s.count, [s.v_half, s.accel, s.dt, s.v_half_prev])
@@ -437,6 +478,98 @@ class Simulation:
                 run()
         self.stats.steps += 1
 
+    # ------------------------------------------------------------------ the graph path
+
+    def _init_graph_path(self) -> None:
+        """Device-side loop counters and the step's device-loop passes (see ``graph`` in the class docstring)."""
+        self.graph_reason = None
+        if self.graph_requested and self.scene.emitters:
+            self.graph_reason = "emitters schedule particles from the host"
+        elif self.graph_requested and self.profile:
+            self.graph_reason = "profiling times each pass from the host"
+        self.use_graph = self.graph_requested and self.graph_reason is None
+        self._graphs: dict = {}
+        self._graph_frames = 0
+        if not self.use_graph:
+            return
+        dev = self.device
+        self.keep_stepping = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.frame_first_step = wp.zeros(1, dtype=wp.int64, device=dev)
+        frame_dt = self.scene.output.frame_dt
+        self.max_steps_per_frame = int(min(frame_dt / self.scene.solver.min_dt + 16, 2**40))
+        if self.method == "pcisph":
+            self.pcisph_iteration = wp.zeros(1, dtype=wp.int32, device=dev)
+            self.pcisph_keep_iterating = wp.zeros(1, dtype=wp.int32, device=dev)
+            self.pcisph_totals = wp.zeros(5, dtype=float, device=dev)
+        self.graph_passes = self._build_passes(device_loops=True)
+
+    def _graph_step(self) -> None:
+        for _, run in self.graph_passes:
+            run()
+
+    def _graph_frame_body(self) -> None:
+        s = self.state
+        self._graph_step()
+        self._launch(
+            frame_loop_continue,
+            1,
+            [s.last_step, s.flags, self.fluid_nb.overflow, self.bnd_nb.overflow, s.step_count, self.frame_first_step,
+             wp.int64(self.max_steps_per_frame), self.keep_stepping],
+        )
+
+    def _graph_key(self) -> tuple:
+        """Launch dimensions baked into a captured graph: the particle count and the instant-kernel count."""
+        ik = self.turbulence.kernels
+        return (self.state.count, ik.count if ik is not None else 0)
+
+    def _frame_graph(self):
+        key = self._graph_key()
+        graph = self._graphs.get(key)
+        if graph is None:
+            s = self.state
+            with wp.ScopedCapture(device=self.device) as capture:
+                self._launch(frame_loop_start, 1, [s.sim_time, s.frame_end, s.step_count, self.frame_first_step, self.keep_stepping])
+                wp.capture_while(self.keep_stepping, self._graph_frame_body)
+            graph = capture.graph
+            if len(self._graphs) >= 4:  # instant-kernel counts change every frame: keep a few, not all
+                self._graphs.pop(next(iter(self._graphs)))
+            self._graphs[key] = graph
+        return graph
+
+    def run_steps(self, count: int) -> None:
+        """``count`` steps with no frame bookkeeping (benchmarks): one captured step replayed on the graph path."""
+        if not (self.use_graph and self._graph_frames > 0):
+            for _ in range(count):
+                self.step()
+            self._graph_frames += 1  # the kernels are loaded now
+            return
+        key = ("step", *self._graph_key())
+        graph = self._graphs.get(key)
+        if graph is None:
+            with wp.ScopedCapture(device=self.device) as capture:
+                self._graph_step()
+            graph = self._graphs[key] = capture.graph
+        for _ in range(count):
+            wp.capture_launch(graph)
+        self.stats.steps += count
+        if self.method == "pcisph":
+            totals = self.pcisph_totals.numpy()
+            self.stats.pressure_iterations += int(round(float(totals[0])))
+            self.pcisph_totals.zero_()
+
+    def _advance_frame_graph(self) -> None:
+        """The frame's step loop as one graph launch; counters read back once."""
+        steps_before = int(self.state.step_count.numpy()[0])
+        wp.capture_launch(self._frame_graph())
+        steps = int(self.state.step_count.numpy()[0]) - steps_before
+        self.stats.steps += steps
+        if self.method == "pcisph" and steps:
+            totals = self.pcisph_totals.numpy()
+            self.stats.pressure_iterations += int(round(float(totals[0])))
+            self.stats.max_density_error = max(self.stats.max_density_error, float(totals[1]))
+            self.last_pcisph = (int(totals[2]), float(totals[3]), float(totals[4]))
+            self.pcisph_totals.zero_()
+
     # ------------------------------------------------------------------ frames
 
     @property
@@ -455,16 +588,20 @@ class Simulation:
         self.turbulence.start_frame(self.frame_index)
         guard = 0
         emitting = bool(self.sources.sources)
-        while True:
-            t = self.time
-            if t >= target:
-                break
-            if emitting:
-                self.sources.emit_due(t, self.model.rest_density)
-            self.step()
-            guard += 1
-            if guard % 64 == 0:
-                self._check_health()
+        if self.use_graph and self._graph_frames > 0:
+            self._advance_frame_graph()
+        else:  # the host loop (and the graph path's first frame, which loads every kernel before any capture)
+            while True:
+                t = self.time
+                if t >= target:
+                    break
+                if emitting:
+                    self.sources.emit_due(t, self.model.rest_density)
+                self.step()
+                guard += 1
+                if guard % 64 == 0:
+                    self._check_health()
+        self._graph_frames += 1
         self._check_health()
         if self.sources.removes:
             self.sources.remove_outflow(margin=self.model.support)
@@ -487,7 +624,9 @@ class Simulation:
         # the drift kernel's escape test: non-periodic axes, open (outflow) faces excepted
         below = (x < lo) & ~np.asarray(self.model.open_lo) & ~np.asarray(self.model.periodic)
         above = (x > hi) & ~np.asarray(self.model.open_hi) & ~np.asarray(self.model.periodic)
-        outside = (~np.isfinite(x).all(axis=1)) | (below | above).any(axis=1)
+        dom_lo, dom_hi = np.asarray(self.model.domain_lo), np.asarray(self.model.domain_hi)
+        leaving = ((x < dom_lo) & np.asarray(self.model.open_lo) | (x > dom_hi) & np.asarray(self.model.open_hi)).any(axis=1)
+        outside = (~np.isfinite(x).all(axis=1)) | ((below | above).any(axis=1) & ~leaving)
         flags = np.array(flags).copy()
         if flags[FLAG_OUTSIDE]:
             flags[FLAG_OUTSIDE] = max(int(outside.sum()), 1)

@@ -443,11 +443,16 @@ def test_fill_box_counts():
     assert p.shape == (30 * 20 * 10, 3) and p.dtype == np.float64
     assert np.allclose(p.min(axis=0), lo + 0.5 * s)
     assert np.allclose(p.max(axis=0), lo + [0.3, 0.2, 0.1] - 0.5 * s)
-    assert fill_box((0, 0, 0), (0.355, 0.1, 0.1), 0.1).shape == (4, 3)
-    assert fill_box((0, 0, 0), (0.35, 0.1, 0.1), 0.1).shape == (3, 3)
+    # whole cells only: a width that is not a multiple of the spacing is rounded down
+    assert fill_box((0, 0, 0), (0.4, 0.1, 0.1), 0.1).shape == (4, 3)
+    assert fill_box((0, 0, 0), (0.399, 0.1, 0.1), 0.1).shape == (3, 3)
+    assert fill_box((0, 0, 0), (0.355, 0.1, 0.1), 0.1).shape == (3, 3)
     assert fill_box((0, 0, 0), (0.04, 0.1, 0.1), 0.1).shape == (0, 3)
     q = fill_box((0, 0, 0), (0.37, 0.21, 0.05), 0.02)
-    assert np.all((q >= 0) & (q < [0.37, 0.21, 0.05]))
+    assert np.all((q >= 0.01 - 1e-12) & (q <= np.array([0.37, 0.21, 0.05]) - 0.01 + 1e-12))  # half a spacing from every face
+    # the dam break at 10x its particles (spacing 0.00928 in a 0.6 m wide tank: 64.66 spacings)
+    r = fill_box((0, 0, 0), (0.4, 0.8, 0.6), 0.00928)
+    assert r[:, 2].max() <= 0.6 - 0.5 * 0.00928 + 1e-12 and r.shape[0] == 43 * 86 * 64
 
 
 def test_remove_overlaps():

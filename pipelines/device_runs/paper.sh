@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # GPU runs for issues 3-8, one mode per device call (each well inside the 600 s call limit):
-#   bash pipelines/device_runs/paper.sh scenes   # CUDA known-answer tests; the paper's scenes via `turbsph run` (Table 1, figure frames)
-#   bash pipelines/device_runs/paper.sh sweep    # Table 1 at 10x the paper's counts; `turbsph bench speed` 24k..4M with per-pass profile
+#   bash pipelines/device_runs/paper.sh scenes   # CUDA known-answer tests; the paper's scenes via `turbsph run` (Table 1, figure
+#                                                # frames); Table 1 at 10x the paper's counts
+#   bash pipelines/device_runs/paper.sh sweep    # `turbsph bench speed` 24k..4M, graph and host loop, per-pass profile; largest scene
 #   bash pipelines/device_runs/paper.sh long     # 100,000-step long runs (dam break, stream; method and conventional)
 # Needs warp (.gpu/warp_device.sh) and the minimal VTK (.gpu/vtk_min.tar.xz: vtkCommonCore/DataModel/IOXML of the
 # vtk 9.7.2 cp312 wheel, the modules the frame writer imports). Results land in $OUT (8 files at most).
@@ -31,29 +32,34 @@ pick() {  # pick NAME FRAMES...: the run's records and the named frames, as a fi
 case "$MODE" in
 scenes)
   TURBSPH_TEST_DEVICE=cuda timeout 240 python -m pytest -q -x -p no:cacheprovider tests/test_turbulence.py tests/test_poisson_disk.py \
-    tests/test_kernels_neighbors.py > "$R/cuda_tests.log" 2>&1; echo "cuda tests rc=$?"; tail -3 "$R/cuda_tests.log"
+    tests/test_kernels_neighbors.py tests/test_graph.py > "$R/cuda_tests.log" 2>&1; echo "cuda tests rc=$?"; tail -3 "$R/cuda_tests.log"
   run warmup 120 sample_scenes/stream.toml --frames 2 --set turbulence.kernel_output=true   # compiles every module once
   run stream_method 200 sample_scenes/stream.toml --set turbulence.kernel_output=true
   run stream_conventional 150 sample_scenes/stream.toml $OFF
   run dam_break_method 150 sample_scenes/dam_break.toml
   run dam_break_conventional 120 sample_scenes/dam_break.toml $OFF
-  for n in stream_method stream_conventional dam_break_method dam_break_conventional; do tail -3 "$R/$n/timings.csv" 2>/dev/null; done
+  for n in stream_method stream_conventional dam_break_method dam_break_conventional; do tail -2 "$R/$n/timings.csv" 2>/dev/null; done
+  # Table 1 at 10x the paper's counts (whole runs, no output: python -m pipelines.bench_speed)
+  J=$R/table1_10x.jsonl
+  b() { timeout "$1" python -m pipelines.bench_speed "${@:2}" --device cuda --json "$J" 2>&1 | grep -v '^Module' | tail -1; }
+  b 90 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional
+  b 100 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method
+  b 110 sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 $OFF --label stream450k_conventional
+  b 130 sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 --label stream450k_method
   (cd "$R" && { pick stream_method 50 77 87 100 103 117 147 150 177; } \
       | tar -cf - -T - | split -b 15M - "$OUT/stream_method.tar.")
   (cd "$R" && pick stream_conventional 50 100 150 | tar -cf "$OUT/stream_conventional.tar" -T -)
   (cd "$R" && { pick dam_break_method 50 100 150; pick dam_break_conventional 50 100 150; } | tar -cf "$OUT/dam_break.tar" -T -)
-  (cd "$R" && tar -czf "$OUT/logs_scenes.tgz" *.log *.txt */run.json */timings.csv */*.pvd) ;;
+  (cd "$R" && tar -czf "$OUT/logs_scenes.tgz" *.log *.txt *.jsonl */run.json */timings.csv */*.pvd) ;;
 sweep)
-  J=$OUT/table1_10x.jsonl
-  b() { timeout "$1" python -m pipelines.bench_speed "${@:2}" --device cuda --json "$J" 2>&1 | grep -v '^Module' | tail -1; }
-  b 110 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional
-  b 110 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method
-  b 110 sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 $OFF --label stream450k_conventional
-  b 110 sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 --label stream450k_method
-  timeout 200 python -m pipelines.cli bench speed --device cuda --sizes 24k,250k,1M,4M --profile --min-seconds 1.5 \
-    --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -40 ;;
+  timeout 330 python -m pipelines.cli bench speed --device cuda --sizes 24k,250k,1M,4M --loops graph,host --profile --min-seconds 1.5 \
+    --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -45
+  # the largest dam break that fits one card with the full method (memory per particle from the 4M row, ~85 % of the card)
+  timeout 200 python -m pipelines.cli bench speed --device cuda --sizes "${LARGEST:-50M}" --variants method --min-seconds 0 --warmup-steps 1 --batch 2 \
+    --json "$OUT/speed_largest.json" 2>&1 | grep -v '^Module' | tail -4
+  nvidia-smi --query-gpu=memory.used,memory.total --format=csv ;;
 long)
-  lr() { python -m pipelines.cli bench long-run "$@" --device cuda --max-wall-seconds 540 2>&1 | grep -v '^Module' | tail -2; }
+  lr() { python -m pipelines.cli bench long-run "$@" --device cuda --max-wall-seconds "${LONG_WALL:-500}" 2>&1 | grep -v '^Module' | tail -2; }
   lr sample_scenes/dam_break.toml --label method --json "$OUT/long_dam_break_method.json" &
   lr sample_scenes/stream.toml --set emitters.0.stop=1000 --label method --json "$OUT/long_stream_method.json" &
   lr sample_scenes/dam_break.toml $OFF --label conventional --json "$OUT/long_dam_break_conventional.json" &

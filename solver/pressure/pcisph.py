@@ -64,3 +64,46 @@ def correct_pressure(
 def add_arrays(a: wp.array(dtype=wp.vec3), b: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3)):
     i = wp.tid()
     out[i] = a[i] + b[i]
+
+
+@wp.kernel
+def pcisph_loop_start(iteration: wp.array(dtype=wp.int32), keep_iterating: wp.array(dtype=wp.int32)):
+    """Before the PCISPH iterations of a step (device-side loop of the CUDA-graph path)."""
+    iteration[0] = 0
+    keep_iterating[0] = 1
+
+
+@wp.kernel
+def pcisph_loop_continue(
+    error_stats: wp.array(dtype=float),
+    n: int,
+    min_iterations: int,
+    max_iterations: int,
+    max_mean_error: float,
+    max_peak_error: float,
+    iteration: wp.array(dtype=wp.int32),
+    totals: wp.array(dtype=float),
+    keep_iterating: wp.array(dtype=wp.int32),
+):
+    """After one PCISPH iteration: the host loop's convergence test, on the device.
+
+    Stops after ``max_iterations``, or from ``min_iterations`` on once the mean compression is below
+    ``max_mean_error`` and the peak below ``max_peak_error``. ``totals`` accumulates
+    [iterations, largest final mean error, last iterations, last mean error, last peak error].
+    """
+    it = iteration[0] + 1
+    iteration[0] = it
+    mean = error_stats[0] / float(wp.max(n, 1))
+    peak = error_stats[1]
+    go = 1
+    if it >= max_iterations:
+        go = 0
+    if it >= min_iterations and mean < max_mean_error and peak < max_peak_error:
+        go = 0
+    totals[0] = totals[0] + 1.0
+    if go == 0:
+        totals[1] = wp.max(totals[1], mean)
+        totals[2] = float(it)
+        totals[3] = mean
+        totals[4] = peak
+    keep_iterating[0] = go

@@ -34,7 +34,7 @@ SCALES = ("large", "normal", "small")
 
 
 class _Scale:
-    """Arrays of one vorticity scale: computed omega and the carried omega (double-buffered for Eq. 12)."""
+    """Arrays of one vorticity scale: computed omega, the carried omega and Eq. 12's output buffer."""
 
     def __init__(self, settings, capacity: int, device):
         self.settings = settings
@@ -43,8 +43,11 @@ class _Scale:
         self.carried = z()
         self.carried_next = z()
 
-    def swap(self) -> None:
-        self.carried, self.carried_next = self.carried_next, self.carried
+    def commit(self, n: int) -> None:
+        """carried <- carried_next on the device (a copy, not a host-side swap of the two arrays: a captured
+        graph replays fixed array addresses, so a swap made while capturing would never happen again)."""
+        if n:
+            wp.copy(self.carried, self.carried_next, count=n)
 
 
 class TurbulenceMethod:
@@ -127,7 +130,7 @@ class TurbulenceMethod:
             s.count,
             [s.x, scale.computed, scale.carried, s.rho, sim.fluid_nb.lists, sim.params, sim.model.viscosity, s.dt, st.source_rate, st.attenuation, scale.carried_next],
         )
-        scale.swap()
+        scale.commit(s.count)
         return st.k * self.cfg.epsilon
 
     def _normal(self):

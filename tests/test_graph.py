@@ -1,0 +1,76 @@
+"""The graph path (a frame as one captured graph with device-side step and PCISPH loops) against the host loop.
+
+Warp replays captured graphs on the CPU too, so CI checks here that the path CUDA runs by default
+computes exactly what the host loop computes (same kernels, same order: bitwise equal on the CPU).
+On CUDA (TURBSPH_TEST_DEVICE=cuda) float atomics sum in any order, so equality there is to a tolerance.
+"""
+
+import numpy as np
+import pytest
+import warp as wp
+
+from solver.scene import load_scene
+from solver.simulation import Simulation, SimulationError
+from devices import DEVICE
+from validation_cases import SCENES
+
+EXACT = DEVICE == "cpu"
+
+METHOD = ["turbulence.hermite=true", "turbulence.large.k=1", "turbulence.normal.k=1", "turbulence.small.k=0.05"]
+
+
+def _run(overrides, graph, frames=4):
+    sim = Simulation(load_scene(SCENES / "quick.toml", overrides), device=DEVICE, graph=graph)
+    for _ in range(frames):
+        sim.advance_frame()
+    return sim, sim.reset_stats(), sim.frame()
+
+
+@pytest.mark.parametrize("overrides", [[], METHOD, ["solver.method=wcsph"]], ids=["pcisph", "pcisph+method", "wcsph"])
+def test_graph_frames_equal_host_loop_frames(overrides):
+    host_sim, host_stats, host = _run(overrides, graph=False)
+    graph_sim, graph_stats, graph = _run(overrides, graph=True)
+    assert graph_sim.use_graph and not host_sim.use_graph
+    assert graph_sim.time == host_sim.time
+    if EXACT:
+        assert graph_stats.steps == host_stats.steps > 0
+        assert graph_stats.pressure_iterations == host_stats.pressure_iterations
+        assert np.array_equal(graph.positions, host.positions)
+        assert np.array_equal(graph.point_data["velocity"], host.point_data["velocity"])
+        for key in host.point_data:
+            if key.startswith("vorticity"):
+                assert np.array_equal(graph.point_data[key], host.point_data[key]), key
+    else:
+        assert abs(graph_stats.steps - host_stats.steps) <= 2 and graph_stats.steps > 0
+        assert np.abs(graph.positions - host.positions).max() < 2e-3  # m, after 0.16 s of a collapsing column
+
+
+def test_graph_run_steps_equal_host_steps():
+    sims = []
+    for graph in (False, True):
+        sim = Simulation(load_scene(SCENES / "quick.toml", METHOD), device=DEVICE, graph=graph)
+        sim.state.frame_end.assign(np.array([1.0e30]))
+        sim.run_steps(5)  # loads the kernels (host loop)
+        sim.run_steps(7)  # captured once, replayed
+        sims.append(sim)
+    assert sims[0].stats.steps == sims[1].stats.steps == 12
+    if EXACT:
+        assert np.array_equal(sims[0].state.x.numpy(), sims[1].state.x.numpy())
+    else:
+        assert np.abs(sims[0].state.x.numpy() - sims[1].state.x.numpy()).max() < 1e-4
+
+
+def test_emitters_keep_the_host_loop():
+    sim = Simulation(load_scene(SCENES / "stream.toml", ["particles.spacing=0.04"]), device=DEVICE, graph=True)
+    assert not sim.use_graph and "emitters" in sim.graph_reason
+
+
+def test_graph_path_stops_on_the_detector_instead_of_looping():
+    # bench_stability's detector probe: a sound speed far below the flow speed, a large step
+    probe = ["solver.method=wcsph", "solver.cfl=1.0", "solver.wcsph.speed_of_sound=0.5", "solver.max_dt=0.05"]
+    sim = Simulation(load_scene(SCENES / "quick.toml", probe), device=DEVICE, graph=True)
+    with pytest.raises(SimulationError, match="simulation unstable"):
+        for _ in range(40):
+            sim.advance_frame()
+    assert sim.frame_index >= 1  # the host-loop first frame passed; a graph frame raised
+    wp.synchronize_device(sim.device)
