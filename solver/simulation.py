@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
@@ -224,6 +225,27 @@ class Simulation:
         self._density()
         if self.method == "wcsph":
             self._equation_of_state()
+        self.initial_compression = self._report_initial_compression()
+
+    def _report_initial_compression(self, tolerance: float = 0.02) -> float:
+        """Largest initial rho/rho0 - 1; warn (one line) when fluid starts squeezed against walls, obstacles or itself."""
+        n = self.state.count
+        if n == 0:
+            return 0.0
+        rho = self.state.rho.numpy()[:n]
+        i = int(np.argmax(rho))
+        excess = float(rho[i]) / self.model.rest_density - 1.0
+        if excess > tolerance:
+            x = self.state.x.numpy()[i]
+            count = int((rho > (1.0 + tolerance) * self.model.rest_density).sum())
+            warnings.warn(
+                f"{count} fluid particles start compressed by more than {100 * tolerance:.0f} % (up to {100 * excess:.0f} % at "
+                f"({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m): fluid overlaps a wall or an obstacle; keep fluid blocks half a "
+                "spacing clear of walls and obstacles, or expect a pressure jolt at the start",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return excess
 
     # ------------------------------------------------------------------ set-up
 

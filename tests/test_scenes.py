@@ -10,7 +10,7 @@ from solver.scene import load_scene
 from solver.simulation import Simulation
 from validation_cases import SCENES
 
-FIGURE_FRAMES = {"stream": [50, 77, 87, 100, 103, 117, 147, 150, 177], "dam_break": [50, 100, 150]}
+FIGURE_FRAMES = {"stream": [50, 77, 87, 100, 103, 117, 147, 150, 177], "dam_break": [50, 100, 150], "dam_break_sphere": [50, 100, 150]}
 CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
 
 
@@ -80,7 +80,7 @@ def _cli_run(tmp_path, scene, *overrides):
     return proc, out
 
 
-@pytest.mark.parametrize("scene, spacing", [("stream", 0.025), ("dam_break", 0.05)])
+@pytest.mark.parametrize("scene, spacing", [("stream", 0.025), ("dam_break", 0.05), ("dam_break_sphere", 0.05)])
 def test_scene_runs_to_its_last_figure_frame_at_reduced_resolution(tmp_path, scene, spacing):
     import json
 
@@ -96,6 +96,10 @@ def test_scene_runs_to_its_last_figure_frame_at_reduced_resolution(tmp_path, sce
         assert np.isfinite(a["velocity"]).all() and "vorticity_normal_magnitude" in a
     rec = json.loads((out / "run.json").read_text())
     assert rec["frames_written"] == last + 1
+    if scene == "dam_break_sphere":  # the surge reached the sphere and went around it: water beyond it, none inside
+        x = series.arrays(100)["points"]
+        assert (x[:, 0] > 1.05).sum() > 0.05 * len(x)
+        assert (np.linalg.norm(x - [0.9, 0.12, 0.3], axis=1) < 0.12 - 0.5 * spacing).sum() == 0
     if scene == "stream":
         fd = series.field_data(last)
         assert fd["emitted"] - fd["removed"] == len(series.arrays(last)["points"])

@@ -162,3 +162,25 @@ hi = [0.78, 0.08, 0.24]
     r = np.linalg.norm(f.positions - np.array(sphere.center), axis=1)
     assert r.min() > sphere.radius - 0.5 * d
     assert np.isfinite(f.point_data["velocity"]).all()
+
+
+def test_fluid_squeezed_against_an_obstacle_is_reported():
+    """A fluid block flush against a box obstacle starts over-dense at the contact: one clear warning, with where."""
+    import warnings as _w
+
+    from solver.scene import load_scene
+    from solver.simulation import Simulation
+    from validation_cases import SCENES
+
+    flush = ['obstacles=[{shape="box", lo=[0.28, 0.0, 0.0], hi=[0.4, 0.2, 0.24]}]']
+    with _w.catch_warnings(record=True) as caught:
+        _w.simplefilter("always")
+        sim = Simulation(load_scene(SCENES / "quick.toml", flush), device="cpu")
+    messages = [str(c.message) for c in caught if issubclass(c.category, RuntimeWarning)]
+    assert sim.initial_compression > 0.02
+    assert any("start compressed" in m and "obstacle" in m for m in messages), messages
+    with _w.catch_warnings(record=True) as caught:
+        _w.simplefilter("always")
+        sim = Simulation(load_scene(SCENES / "quick.toml"), device="cpu")
+    assert sim.initial_compression < 0.001
+    assert not [c for c in caught if "start compressed" in str(c.message)]
