@@ -4,6 +4,7 @@
 #                                                # frames); Table 1 at 10x the paper's counts
 #   bash pipelines/device_runs/paper.sh sweep    # `turbsph bench speed` 24k..4M, graph and host loop, per-pass profile; largest scene
 #   bash pipelines/device_runs/paper.sh long     # 100,000-step long runs (dam break, stream; method and conventional)
+#   SIZES=24k,1M,4M LONG_WALL=240 bash pipelines/device_runs/paper.sh rest   # sweep, then long runs, in one call
 # Needs warp (.gpu/warp_device.sh) and the minimal VTK (.gpu/vtk_min.tar.xz: vtkCommonCore/DataModel/IOXML of the
 # vtk 9.7.2 cp312 wheel, the modules the frame writer imports). Results land in $OUT (8 files at most).
 set -uo pipefail
@@ -51,13 +52,26 @@ scenes)
   (cd "$R" && pick stream_conventional 50 100 150 | tar -cf "$OUT/stream_conventional.tar" -T -)
   (cd "$R" && { pick dam_break_method 50 100 150; pick dam_break_conventional 50 100 150; } | tar -cf "$OUT/dam_break.tar" -T -)
   (cd "$R" && tar -czf "$OUT/logs_scenes.tgz" *.log *.txt *.jsonl */run.json */timings.csv */*.pvd) ;;
-sweep)
-  timeout 330 python -m pipelines.cli bench speed --device cuda --sizes 24k,250k,1M,4M --loops graph,host --profile --min-seconds 1.5 \
+sweep|rest)
+  timeout 330 python -m pipelines.cli bench speed --device cuda --sizes "${SIZES:-24k,250k,1M,4M}" --loops graph,host --profile --min-seconds 1.5 \
     --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -45
-  # the largest dam break that fits one card with the full method (memory per particle from the 4M row, ~85 % of the card)
-  timeout 200 python -m pipelines.cli bench speed --device cuda --sizes "${LARGEST:-50M}" --variants method --min-seconds 0 --warmup-steps 1 --batch 2 \
+  # the largest dam break that fits an 80 GB card with the full method: 85 % of min(card, 80 GB) over the
+  # measured bytes per particle of the largest method row
+  LARGEST=${LARGEST:-$(python - "$OUT/speed_sweep.json" <<'PY' 2>/dev/null | tail -1
+import json, sys
+import warp as wp
+rows = [r for r in json.load(open(sys.argv[1])) if r.get("variant") == "method" and "bytes_per_particle" in r]
+r = max(rows, key=lambda r: r["fluid_particles"])
+wp.config.quiet = True
+wp.init()
+print(int(0.85 * min(wp.get_device("cuda").total_memory, 80e9) / r["bytes_per_particle"]))
+PY
+)}
+  echo "largest probe: $LARGEST particles"
+  timeout 200 python -m pipelines.cli bench speed --device cuda --sizes "$LARGEST" --variants method --min-seconds 0 --warmup-steps 1 --batch 2 \
     --json "$OUT/speed_largest.json" 2>&1 | grep -v '^Module' | tail -4
-  nvidia-smi --query-gpu=memory.used,memory.total --format=csv ;;
+  nvidia-smi --query-gpu=memory.used,memory.total --format=csv
+  [ "$MODE" = sweep ] && exit 0 ;&
 long)
   lr() { python -m pipelines.cli bench long-run "$@" --device cuda --max-wall-seconds "${LONG_WALL:-500}" 2>&1 | grep -v '^Module' | tail -2; }
   lr sample_scenes/dam_break.toml --label method --json "$OUT/long_dam_break_method.json" &
