@@ -156,6 +156,7 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
     t0 = time.perf_counter()
     sim = Simulation(scene, device=device, graph=graph)
     sim.state.frame_end.assign(np.array([1.0e30], dtype=np.float64))  # free-running steps: no frame-time clamp
+    sim.turbulence.start_frame(0)  # instant kernels exist (else the large scale has nothing to do and looks free)
     setup_s = time.perf_counter() - t0
     steps, seconds = time_steps(sim, warmup_steps=warmup_steps, batch=batch, min_seconds=min_seconds)
     stats = sim.reset_stats()

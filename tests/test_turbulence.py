@@ -152,7 +152,7 @@ def test_instant_kernels_large_scale_vorticity_of_a_shear_wave(form, min_corr):
     n = sim.state.count
     omega = wp.zeros(sim.state.capacity, dtype=wp.vec3, device=DEVICE)
     direction = wp.zeros(sim.state.capacity, dtype=wp.vec3, device=DEVICE)
-    ik.compute(sim.fluid_nb.grid.id, sim.state.x, sim.state.u, sim.state.rho, n, omega, direction)
+    ik.compute(sim.state.x, sim.state.u, sim.state.rho, n, omega, direction)
     w = omega.numpy()[:n]
     exact = -2 * np.pi * np.cos(2 * np.pi * x[:, 1])
     corr = np.corrcoef(w[:, 2], exact)[0, 1]

@@ -26,40 +26,61 @@ from .poisson_disk import PoissonDiskSampler
 
 
 @wp.kernel
-def kernel_averages(
-    particle_grid: wp.uint64,
+def kernel_average_sums(
+    kernel_grid: wp.uint64,
+    centers: wp.array(dtype=wp.vec3),
     x: wp.array(dtype=wp.vec3),
     vel: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
-    centers: wp.array(dtype=wp.vec3),
     p: SphParams,
     use_images: int,
     h_large: float,
-    u_large: wp.array(dtype=wp.vec3),
-    rho_large: wp.array(dtype=float),
+    sum_u: wp.array(dtype=wp.vec3),
+    sum_rho: wp.array(dtype=float),
+    sum_w: wp.array(dtype=float),
 ):
-    k = wp.tid()
-    c = centers[k]
-    su = wp.vec3(0.0)
-    sr = float(0.0)
-    sw = float(0.0)
+    """Particle i adds w_ki u_i, w_ki rho_i and w_ki to every kernel k within h_L (Sec. 4.2's weighted averages).
+
+    One thread per particle, scattering with atomics, instead of one thread per kernel gathering: a
+    kernel holds ~1,000 particles (h_L = 3H), so the gather ran ~1,000-particle loops on only ~1,000
+    threads, and the large scale cost ~4x the rest of the step on a GPU.
+    """
+    i = wp.tid()
+    xi = x[i]
+    ui = vel[i]
+    ri = rho[i]
     shifts = int(1)
     if use_images != 0:
         shifts = 27
     for s in range(shifts):
-        if image_active(s, c, h_large, p):
-            q = c + image_offset(s, p)
-            for j in wp.hash_grid_query(particle_grid, q, h_large):
-                w = cubic_w(wp.length(q - x[j]), h_large)
-                su += w * vel[j]
-                sr += w * rho[j]
-                sw += w
+        if image_active(s, xi, h_large, p):
+            q = xi + image_offset(s, p)
+            for k in wp.hash_grid_query(kernel_grid, q, h_large):
+                w = cubic_w(wp.length(q - centers[k]), h_large)
+                if w > 0.0:
+                    wp.atomic_add(sum_u, k, w * ui)
+                    wp.atomic_add(sum_rho, k, w * ri)
+                    wp.atomic_add(sum_w, k, w)
+
+
+@wp.kernel
+def kernel_average_finish(
+    sum_u: wp.array(dtype=wp.vec3),
+    sum_rho: wp.array(dtype=float),
+    sum_w: wp.array(dtype=float),
+    rest_density: float,
+    u_large: wp.array(dtype=wp.vec3),
+    rho_large: wp.array(dtype=float),
+):
+    """u_L,k = sum_j w_kj u_j / sum_j w_kj and rho_L,k likewise (rest density and zero velocity for an empty kernel)."""
+    k = wp.tid()
+    sw = sum_w[k]
     if sw > 0.0:
-        u_large[k] = su / sw
-        rho_large[k] = sr / sw
+        u_large[k] = sum_u[k] / sw
+        rho_large[k] = sum_rho[k] / sw
     else:
         u_large[k] = wp.vec3(0.0)
-        rho_large[k] = p.rest_density
+        rho_large[k] = rest_density
 
 
 @wp.kernel
@@ -214,6 +235,9 @@ class InstantKernels:
         self.volume = wp.zeros(self.capacity, dtype=float, device=device)
         self.omega = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
         self.direction = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
+        self.sum_u = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
+        self.sum_rho = wp.zeros(self.capacity, dtype=float, device=device)
+        self.sum_w = wp.zeros(self.capacity, dtype=float, device=device)
         self.count = 0
         self.generations = 0
 
@@ -228,7 +252,7 @@ class InstantKernels:
         self.grid.build(centers[: self.count], self.radius)
         wp.launch(kernel_volumes, dim=self.count, inputs=[self.grid.id, centers, self.params, self.use_images, self.radius, self.volume], device=self.device)
 
-    def compute(self, particle_grid_id, x, vel, rho, n: int, omega_out, direction_out) -> None:
+    def compute(self, x, vel, rho, n: int, omega_out, direction_out) -> None:
         """Per step: u_L, rho_L from the particles, omega_L (Eq. 5), N_L, and both back to the particles."""
         if self.count == 0:
             omega_out.zero_()
@@ -237,7 +261,11 @@ class InstantKernels:
         c = self.sampler.samples
         k = self.count
         p, im, r = self.params, self.use_images, self.radius
-        wp.launch(kernel_averages, dim=k, inputs=[particle_grid_id, x, vel, rho, c, p, im, r, self.u, self.rho], device=self.device)
+        self.sum_u.zero_()
+        self.sum_rho.zero_()
+        self.sum_w.zero_()
+        wp.launch(kernel_average_sums, dim=n, inputs=[self.grid.id, c, x, vel, rho, p, im, r, self.sum_u, self.sum_rho, self.sum_w], device=self.device)
+        wp.launch(kernel_average_finish, dim=k, inputs=[self.sum_u, self.sum_rho, self.sum_w, p.rest_density, self.u, self.rho], device=self.device)
         wp.launch(kernel_vorticity, dim=k, inputs=[self.grid.id, c, self.u, self.rho, self.volume, p, im, r, self.symmetric, self.omega], device=self.device)
         wp.launch(kernel_direction, dim=k, inputs=[self.grid.id, c, self.omega, self.volume, p, im, r, self.direction], device=self.device)
         wp.launch(kernels_to_particles, dim=n, inputs=[self.grid.id, c, self.omega, self.direction, x, p, im, r, omega_out, direction_out], device=self.device)

@@ -154,7 +154,7 @@ class TurbulenceMethod:
     def _large(self):
         sim, s = self.sim, self.sim.state
         sc = self.scales["large"]
-        self.kernels.compute(sim.fluid_nb.grid.id, s.x, s.u, s.rho, s.count, sc.computed, self.direction_large)
+        self.kernels.compute(s.x, s.u, s.rho, s.count, sc.computed, self.direction_large)
         strength = self._evolve_and_confine(sc)
         self._launch(confinement_from_direction, s.count, [self.direction_large, sc.carried, strength, self.accel_ext])
 
@@ -172,7 +172,6 @@ class TurbulenceMethod:
         """Regenerate the instant kernels when this frame is due (the paper: every frame)."""
         if self.kernels is not None and frame_index % self.cfg.large.regenerate_every == 0:
             s = self.sim.state
-            self.sim._neighbors()  # the particle grid at the current positions (kernel averages use it)
             self.kernels.regenerate(s.x, s.count, seed=frame_index)
 
     def point_fields(self, n: int) -> dict[str, np.ndarray]:
