@@ -386,12 +386,110 @@ def histogram_rows(label: str, scale: str, hist: Mapping[str, np.ndarray]) -> li
     ]
 
 
+def boundary_distance(points: np.ndarray, record: Mapping, *, skip_faces: Sequence[str] = (), walls: bool = True,
+                      obstacles: bool = True) -> np.ndarray:
+    """Distance [m] from each point to the nearest solid boundary of the run's scene: the closed domain faces
+    (except ``skip_faces``, e.g. ``("y-",)`` for the floor) and the box / sphere / cylinder obstacles
+    (mesh obstacles have no analytic distance and are left out)."""
+    scene = record.get("scene", {})
+    x = np.asarray(points, dtype=np.float64)
+    dist = np.full(len(x), np.inf)
+    domain = scene.get("domain")
+    if walls and domain and domain.get("walls", True):
+        lo, hi = np.asarray(domain["lo"], float), np.asarray(domain["hi"], float)
+        periodic = set(domain.get("periodic", []))
+        open_faces = set(domain.get("open_faces", [])) | ({"y+"} if domain.get("open_top") else set()) | set(skip_faces)
+        for a, axis in enumerate("xyz"):
+            if axis in periodic:
+                continue
+            if f"{axis}-" not in open_faces:
+                dist = np.minimum(dist, x[:, a] - lo[a])
+            if f"{axis}+" not in open_faces:
+                dist = np.minimum(dist, hi[a] - x[:, a])
+    for ob in scene.get("obstacles", []) if obstacles else []:
+        shape = ob.get("shape")
+        if shape == "sphere":
+            d = np.linalg.norm(x - np.asarray(ob["center"], float), axis=1) - float(ob["radius"])
+        elif shape == "box":
+            lo, hi = np.asarray(ob["lo"], float), np.asarray(ob["hi"], float)
+            outside = np.maximum(np.maximum(lo - x, x - hi), 0.0)
+            inside = np.minimum(x - lo, hi - x).min(axis=1)
+            d = np.where((outside > 0).any(axis=1), np.linalg.norm(outside, axis=1), -inside)
+        elif shape == "cylinder":
+            a = "xyz".index(ob["axis"])
+            base = np.asarray(ob["base"], float)
+            rel = x - base
+            along = rel[:, a]
+            radial = np.linalg.norm(np.delete(rel, a, axis=1), axis=1) - float(ob["radius"])
+            axial = np.maximum(-along, along - float(ob["height"]))
+            d = np.where(axial > 0, np.hypot(np.maximum(radial, 0.0), axial), radial)
+        else:
+            continue  # mesh obstacles: no analytic distance; left out (documented)
+        dist = np.minimum(dist, np.abs(d))
+    return dist
+
+
+def scale_locality(series: Series, record: Mapping, *, frames: Sequence[int] | None = None, band: float | None = None) -> list[dict]:
+    """Where each vorticity scale lives (the claims of the paper's Section 5.1), per frame.
+
+    For each frame: per scale, the mean magnitude within ``band`` (default 2 H) of a side wall
+    (``wall_ratio_<scale>``) or of an obstacle (``obstacle_ratio_<scale>``) over the mean of the particles
+    farther than ``band`` from both (> 1: concentrated there). The floor (the face
+    gravity points to) is left out: a stream is a shallow sheet within 2 H of the floor almost everywhere,
+    and the paper's bottom view looks through it. Then the Spearman rank
+    correlation of |omega_L| with |omega_S| and of |omega_N| with |omega_S|; and the share of the top
+    10 % of |omega_S| that is also in the top 10 % of |omega_L| (``top10_overlap_LS``; 0.1 when unrelated,
+    below it when small-scale vorticity sits where large-scale is absent).
+    """
+    particles = record.get("scene", {}).get("particles", {})
+    if band is None:
+        band = 2.0 * float(particles.get("support_factor", 2.0)) * float(particles.get("spacing", 0.0))
+    scales = vorticity_scales(series)
+    numbers = frame_numbers(series) if frames is None else list(frames)
+    gravity = np.asarray(record.get("scene", {}).get("gravity", [0.0, -9.81, 0.0]), dtype=np.float64)
+    down = int(np.argmax(np.abs(gravity)))
+    floor = "xyz"[down] + ("-" if gravity[down] <= 0 else "+")
+    rows = []
+    for frame in numbers:
+        arrays, _ = read_frame(series, frame, fields=[f"vorticity_{s}_magnitude" for s in scales])
+        x = arrays["points"]
+        if len(x) < 10:
+            continue
+        near_wall = boundary_distance(x, record, skip_faces=(floor,), obstacles=False) < band
+        near_obstacle = boundary_distance(x, record, walls=False) < band
+        far = ~(near_wall | near_obstacle)
+        row = {"frame": frame, "particles": len(x), "near_wall_share": float(near_wall.mean()), "near_obstacle_share": float(near_obstacle.mean())}
+        mags = {s: np.asarray(arrays[f"vorticity_{s}_magnitude"], dtype=np.float64) for s in scales}
+        for s, m in mags.items():
+            inner = m[far].mean() if far.any() else np.nan
+            for name, mask in (("wall", near_wall), ("obstacle", near_obstacle)):
+                row[f"{name}_ratio_{s}"] = float(m[mask].mean() / inner) if mask.any() and inner > 0 else float("nan")
+
+        def ranks(v):
+            r = np.empty(len(v))
+            r[np.argsort(v, kind="stable")] = np.arange(len(v))
+            return r
+
+        if "small" in mags:
+            rs = ranks(mags["small"])
+            for s in ("large", "normal"):
+                if s in mags:
+                    row[f"spearman_{s[0].upper()}S"] = float(np.corrcoef(ranks(mags[s]), rs)[0, 1])
+            if "large" in mags:
+                top_s = mags["small"] >= np.quantile(mags["small"], 0.9)
+                top_l = mags["large"] >= np.quantile(mags["large"], 0.9)
+                row["top10_overlap_LS"] = float((top_s & top_l).sum() / max(top_s.sum(), 1))
+        rows.append(row)
+    return rows
+
+
 def analyze_runs(run_dirs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
                  frames: Sequence[int] | None = None, bins: int = 40) -> list[Path]:
     """Kinetic energy, enstrophy per scale and vorticity histograms of one or more runs, as CSV and PNG.
 
-    Writes ``energy.csv``, ``energy.png``, ``enstrophy.png``, ``vorticity_histograms.csv`` and
-    ``vorticity_histograms_<run>.png`` (runs with vorticity fields) into ``out_dir``
+    Writes ``energy.csv``, ``energy.png``, ``enstrophy.png``, ``vorticity_histograms.csv``,
+    ``scale_locality.csv`` (:func:`scale_locality`) and ``vorticity_histograms_<run>.png`` (runs with
+    vorticity fields) into ``out_dir``
     (created; never inside a run folder unless asked to).
 
     Returns
@@ -402,7 +500,7 @@ def analyze_runs(run_dirs: Sequence[str | os.PathLike], out_dir: str | os.PathLi
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     labels = _unique_labels(run_dirs)
-    tables, energy, hist_rows, written = {}, [], [], []
+    tables, energy, hist_rows, locality, written = {}, [], [], [], []
     for run_dir, label in zip(run_dirs, labels):
         series = read_run(run_dir)
         table = energy_table(series, frames=frames)
@@ -410,6 +508,7 @@ def analyze_runs(run_dirs: Sequence[str | os.PathLike], out_dir: str | os.PathLi
         energy.extend(energy_rows(label, table))
         scales = vorticity_scales(series)
         if scales:
+            locality.extend({"run": label, **row} for row in scale_locality(series, run_record(run_dir, missing_ok=True), frames=frames))
             histograms = vorticity_histograms(series, scales=scales, bins=bins, frames=frames)
             for scale, hist in histograms.items():
                 hist_rows.extend(histogram_rows(label, scale, hist))
@@ -420,6 +519,8 @@ def analyze_runs(run_dirs: Sequence[str | os.PathLike], out_dir: str | os.PathLi
     written.append(save_figure(plot_enstrophy(tables), out / "enstrophy.png"))
     if hist_rows:
         written.append(write_csv(out / "vorticity_histograms.csv", hist_rows))
+    if locality:
+        written.append(write_csv(out / "scale_locality.csv", locality))
     return written
 
 
