@@ -86,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     from pipelines import bench_speed
 
     bench_speed.add_arguments(bench_sub.add_parser("speed", help="particle-steps/s, per-pass time and memory per particle over scene sizes"))
+    from pipelines import bench_poisson
+
+    bench_poisson.add_arguments(bench_sub.add_parser("poisson", help="instant-kernel generation time against particle count (O(N) check)"))
     from pipelines import bench_long_run
 
     bench_long_run.add_arguments(bench_sub.add_parser("long-run", help="run a scene N steps; energy and health per frame"))
@@ -122,6 +125,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             from pipelines import bench_speed
 
             return bench_speed.run_sweep(args)
+        if args.command == "bench" and getattr(args, "bench", None) == "poisson":
+            from pipelines import bench_poisson
+
+            return bench_poisson.run_from_args(args)
         if args.command == "bench" and getattr(args, "bench", None) == "long-run":
             from pipelines import bench_long_run
 

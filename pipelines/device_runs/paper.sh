@@ -71,6 +71,7 @@ PY
   timeout 200 python -m pipelines.cli bench speed --device cuda --sizes "$LARGEST" --variants method --min-seconds 0 --warmup-steps 1 --batch 2 \
     --json "$OUT/speed_largest.json" 2>&1 | grep -v '^Module' | tail -4
   nvidia-smi --query-gpu=memory.used,memory.total --format=csv
+  timeout 120 python -m pipelines.cli bench poisson --device cuda --sizes 24k,96k,384k,1.5M --json "$OUT/poisson.json" 2>&1 | grep -v '^Module' | tail -8
   [ "$MODE" = sweep ] && exit 0 ;&
 long)
   lr() { python -m pipelines.cli bench long-run "$@" --device cuda --max-wall-seconds "${LONG_WALL:-500}" 2>&1 | grep -v '^Module' | tail -2; }
