@@ -544,15 +544,32 @@ class Simulation:
         ik = self.turbulence.kernels
         return (self.state.count, ik.count if ik is not None else 0)
 
+    def _capture(self, body):
+        """A graph of ``body``'s launches, or None (with a one-line warning, and the host loop from then on)
+        when this device or driver cannot capture them; nothing runs while capturing, so no state changes."""
+        try:
+            with wp.ScopedCapture(device=self.device) as capture:
+                body()
+            return capture.graph
+        except Exception as err:  # e.g. a driver without conditional graph nodes
+            self.use_graph = False
+            self.graph_reason = f"graph capture failed ({type(err).__name__}: {' '.join(str(err).split())[:200]})"
+            warnings.warn(f"{self.graph_reason}; running the host loop instead", RuntimeWarning, stacklevel=3)
+            return None
+
     def _frame_graph(self):
         key = self._graph_key()
         graph = self._graphs.get(key)
         if graph is None:
             s = self.state
-            with wp.ScopedCapture(device=self.device) as capture:
+
+            def frame_body():
                 self._launch(frame_loop_start, 1, [s.sim_time, s.frame_end, s.step_count, self.frame_first_step, self.keep_stepping])
                 wp.capture_while(self.keep_stepping, self._graph_frame_body)
-            graph = capture.graph
+
+            graph = self._capture(frame_body)
+            if graph is None:
+                return None
             if len(self._graphs) >= 4:  # instant-kernel counts change every frame: keep a few, not all
                 self._graphs.pop(next(iter(self._graphs)))
             self._graphs[key] = graph
@@ -568,9 +585,10 @@ class Simulation:
         key = ("step", *self._graph_key())
         graph = self._graphs.get(key)
         if graph is None:
-            with wp.ScopedCapture(device=self.device) as capture:
-                self._graph_step()
-            graph = self._graphs[key] = capture.graph
+            graph = self._capture(self._graph_step)
+            if graph is None:
+                return self.run_steps(count)
+            self._graphs[key] = graph
         for _ in range(count):
             wp.capture_launch(graph)
         self.stats.steps += count
@@ -579,10 +597,10 @@ class Simulation:
             self.stats.pressure_iterations += int(round(float(totals[0])))
             self.pcisph_totals.zero_()
 
-    def _advance_frame_graph(self) -> None:
+    def _advance_frame_graph(self, graph) -> None:
         """The frame's step loop as one graph launch; counters read back once."""
         steps_before = int(self.state.step_count.numpy()[0])
-        wp.capture_launch(self._frame_graph())
+        wp.capture_launch(graph)
         steps = int(self.state.step_count.numpy()[0]) - steps_before
         self.stats.steps += steps
         if self.method == "pcisph" and steps:
@@ -610,8 +628,9 @@ class Simulation:
         self.turbulence.start_frame(self.frame_index)
         guard = 0
         emitting = bool(self.sources.sources)
-        if self.use_graph and self._graph_frames > 0:
-            self._advance_frame_graph()
+        graph = self._frame_graph() if self.use_graph and self._graph_frames > 0 else None
+        if graph is not None:
+            self._advance_frame_graph(graph)
         else:  # the host loop (and the graph path's first frame, which loads every kernel before any capture)
             while True:
                 t = self.time

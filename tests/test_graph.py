@@ -74,3 +74,19 @@ def test_graph_path_stops_on_the_detector_instead_of_looping():
             sim.advance_frame()
     assert sim.frame_index >= 1  # the host-loop first frame passed; a graph frame raised
     wp.synchronize_device(sim.device)
+
+
+def test_a_failing_capture_falls_back_to_the_host_loop(monkeypatch):
+    """A device or driver that cannot capture (e.g. no conditional graph nodes) warns once and runs on."""
+    sim = Simulation(load_scene(SCENES / "quick.toml"), device=DEVICE, graph=True)
+    sim.advance_frame()
+
+    def refuse(*args, **kwargs):
+        raise RuntimeError("conditional nodes not supported")
+
+    monkeypatch.setattr(wp, "capture_while", refuse)
+    with pytest.warns(RuntimeWarning, match="graph capture failed"):
+        sim.advance_frame()
+    assert not sim.use_graph and "conditional nodes" in sim.graph_reason
+    sim.advance_frame()
+    assert sim.frame_index == 3 and sim.time == pytest.approx(3 * sim.scene.output.frame_dt)
