@@ -17,7 +17,7 @@ Confinement (Eq. 6, Steinhoff & Underhill 1994):
 
 import warp as wp
 
-from ..kernels import cubic_grad_w, filter_s
+from ..kernels import cubic_grad_w
 from ..model import SphParams
 from ..neighbors import NeighborList, image_active, image_offset, pair_vector
 
@@ -67,8 +67,11 @@ def ssv_filter_velocity(
     xi = x[i]
     ui = vel[i]
     acc = wp.vec3(0.0)
-    acc_uu = wp.mat33(0.0)
+    # the filtered u u^T is symmetric: accumulate its diagonal and its upper triangle (xy, xz, yz)
+    acc_diag = wp.vec3(0.0)
+    acc_off = wp.vec3(0.0)
     ws = float(0.0)
+    r2_max = filter_radius * filter_radius
     shifts = int(1)
     if use_images != 0:
         shifts = 27
@@ -76,16 +79,24 @@ def ssv_filter_velocity(
         if image_active(s, xi, filter_radius, p):
             q = xi + image_offset(s, p)
             for j in wp.hash_grid_query(grid, q, filter_radius):
-                sw = filter_s(wp.length(q - x[j]), filter_radius)
-                uj = vel[j]
-                acc += sw * uj
-                acc_uu += sw * wp.outer(uj, uj)
-                ws += sw
+                d = q - x[j]
+                r2 = wp.dot(d, d)
+                if r2 < r2_max:  # ~3/4 of the grid's candidates lie outside h_e: no velocity load, no weight for them
+                    t = 1.0 - r2 / r2_max
+                    sw = t * t * t  # S_ij(h_e) of Eq. 10 (kernels.filter_s)
+                    uj = vel[j]
+                    acc += sw * uj
+                    acc_diag += sw * wp.cw_mul(uj, uj)
+                    acc_off += sw * wp.vec3(uj[0] * uj[1], uj[0] * uj[2], uj[1] * uj[2])
+                    ws += sw
     ub = ui
     uu = wp.outer(ui, ui)
     if ws > 0.0:
         ub = (1.0 - alpha) * ui + alpha * (acc / ws)
-        uu = (1.0 - alpha) * uu + alpha * (acc_uu / ws)
+        dg = acc_diag / ws
+        of = acc_off / ws
+        filtered = wp.mat33(dg[0], of[0], of[1], of[0], dg[1], of[2], of[1], of[2], dg[2])
+        uu = (1.0 - alpha) * uu + alpha * filtered
     u_bar[i] = ub
     u_prime[i] = ui - ub
     tau[i] = uu - wp.outer(ub, ub)
