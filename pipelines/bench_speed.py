@@ -25,6 +25,8 @@ import platform
 import sys
 import time
 
+from solver.scene import CONVENTIONAL_OVERRIDES as CONVENTIONAL
+
 
 def run_benchmark(scene_path: str, *, device: str, frames: int, warmup: int, overrides=(), profile: bool = False) -> dict:
     import warp as wp
@@ -79,7 +81,6 @@ def run_benchmark(scene_path: str, *, device: str, frames: int, warmup: int, ove
 
 
 
-CONVENTIONAL = ("turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0")
 DEFAULT_SWEEP_SCENE = "sample_scenes/dam_break.toml"
 
 

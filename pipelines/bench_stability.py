@@ -50,6 +50,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Optional, Sequence
 
+from solver.scene import CONVENTIONAL_OVERRIDES
+
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SCENE = REPO / "sample_scenes" / "quick.toml"
 
@@ -63,7 +65,7 @@ FULL_METHOD = (
     "turbulence.small.k=0.05",
     "turbulence.small.alpha=0.4",
 )
-TURBULENCE_OFF = ("turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0")
+TURBULENCE_OFF = CONVENTIONAL_OVERRIDES
 TURBULENCE = {"off": TURBULENCE_OFF, "full": FULL_METHOD}
 
 #: WCSPH with a sound speed below the flow speed (tests/test_cli.py's unstable run): a detector probe that needs no CFL > 1

@@ -296,6 +296,10 @@ class SmallScaleSettings(ScaleSettings):
         _check(1.0 <= self.filter_radius_factor <= 3.0, "filter_radius_factor", f"must be in [1, 3], got {self.filter_radius_factor}")
 
 
+CONVENTIONAL_OVERRIDES = ("turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0")
+"""``--set`` overrides that turn the paper's method off: a scene's conventional twin (plain leap-frog, no vorticity)."""
+
+
 @dataclass(frozen=True)
 class TurbulenceSettings:
     """The paper's method: Hermite advection (Section 3.2) and multi-scale vorticity confinement (Section 4)."""

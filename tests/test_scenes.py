@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from solver.emitter import disk_lattice, emission_rate, emitted_by
-from solver.scene import load_scene
+from solver.scene import CONVENTIONAL_OVERRIDES, load_scene
 from solver.simulation import Simulation
 from validation_cases import SCENES
 
 FIGURE_FRAMES = {"stream": [50, 77, 87, 100, 103, 117, 147, 150, 177], "dam_break": [50, 100, 150], "dam_break_sphere": [50, 100, 150]}
-CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
+CONVENTIONAL = list(CONVENTIONAL_OVERRIDES)
 
 
 def test_disk_lattice_is_a_lattice_inside_the_disk():

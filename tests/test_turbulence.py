@@ -7,7 +7,7 @@ import pytest
 import warp as wp
 from devices import DEVICE
 
-from solver.scene import load_scene
+from solver.scene import CONVENTIONAL_OVERRIDES, load_scene
 from solver.simulation import Simulation
 from solver.turbulence.hermite import HERMITE_BASIS, hermite_weights
 from validation_cases import SCENES
@@ -102,7 +102,7 @@ def _run(overrides, frames=4):
 
 def test_all_terms_off_is_the_plain_step():
     sim_a, fa = _run([])
-    sim_b, fb = _run(["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"])
+    sim_b, fb = _run(list(CONVENTIONAL_OVERRIDES))
     assert [n for n, _ in sim_a.passes] == [n for n, _ in sim_b.passes]
     assert np.array_equal(fa.positions, fb.positions) and np.array_equal(fa.point_data["velocity"], fb.point_data["velocity"])
     assert not any(k.startswith("vorticity") for k in fa.point_data)
