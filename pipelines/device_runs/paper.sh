@@ -43,10 +43,10 @@ scenes)
   # Table 1 at 10x the paper's counts (whole runs, no output: python -m pipelines.bench_speed)
   J=$R/table1_10x.jsonl
   b() { timeout "$1" python -m pipelines.bench_speed "${@:2}" --device cuda --json "$J" 2>&1 | grep -v '^Module' | tail -1; }
-  b 90 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional
-  b 100 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method
-  b 110 sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 $OFF --label stream450k_conventional
-  b 130 sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 --label stream450k_method
+  b 70 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional
+  b 90 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method
+  b 90 sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 $OFF --label stream450k_conventional
+  b 110 sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 --label stream450k_method
   (cd "$R" && { pick stream_method 50 77 87 100 103 117 147 150 177; } \
       | tar -cf - -T - | split -b 15M - "$OUT/stream_method.tar.")
   (cd "$R" && pick stream_conventional 50 100 150 | tar -cf "$OUT/stream_conventional.tar" -T -)
@@ -68,7 +68,7 @@ print(int(0.85 * min(wp.get_device("cuda").total_memory, 80e9) / r["bytes_per_pa
 PY
 )}
   echo "largest probe: $LARGEST particles"
-  timeout 200 python -m pipelines.cli bench speed --device cuda --sizes "$LARGEST" --variants method --min-seconds 0 --warmup-steps 1 --batch 2 \
+  [ "$LARGEST" != skip ] && timeout 200 python -m pipelines.cli bench speed --device cuda --sizes "$LARGEST" --variants method --min-seconds 0 --warmup-steps 1 --batch 2 \
     --json "$OUT/speed_largest.json" 2>&1 | grep -v '^Module' | tail -4
   nvidia-smi --query-gpu=memory.used,memory.total --format=csv
   timeout 120 python -m pipelines.cli bench poisson --device cuda --sizes 24k,96k,384k,1.5M --json "$OUT/poisson.json" 2>&1 | grep -v '^Module' | tail -8
