@@ -139,12 +139,17 @@ class Simulation:
     profile : bool
         Synchronise after every pass and accumulate per-pass wall time in
         ``stats.pass_seconds`` (for benchmarks; slows the step; always the host loop).
-    graph : bool, optional
-        Run each frame as one captured graph: the step loop and the PCISPH
-        iterations become device-side ``wp.capture_while`` loops, so a frame
-        costs one launch and one host synchronisation instead of dozens of
-        launches and a read per PCISPH iteration. Default: on for CUDA
-        devices, off on the CPU (the reference path). Scenes with emitters
+    graph : bool or str, optional
+        Run frames on captured graphs. ``"frame"`` (or True): a frame is one
+        graph, the step loop and the PCISPH iterations device-side
+        ``wp.capture_while`` loops (one launch and one host synchronisation
+        per frame). ``"step"``: one graph per step, PCISPH iterating on the
+        device, the host checking the time between steps. False: the host
+        loop (dozens of launches and a read per PCISPH iteration per step).
+        A level the device cannot capture or instantiate falls back to the
+        next with a one-line warning. Default: ``"step"`` on CUDA (the frame
+        level failed to instantiate on an H100, see docs/performance.md),
+        the host loop on the CPU (the reference path). Scenes with emitters
         always use the host loop (emission is scheduled on the host).
     """
 
@@ -153,7 +158,12 @@ class Simulation:
         self.scene = scene
         self.device = wp.get_device(device or default_device())
         self.profile = profile
-        self.graph_requested = self.device.is_cuda if graph is None else bool(graph)
+        if graph is None:
+            graph = "step" if self.device.is_cuda else False
+        if graph not in (True, False, "frame", "step"):
+            raise ValueError(f"graph must be True, False, 'frame' or 'step', got {graph!r}")
+        self.graph_requested = graph is not False
+        self._graph_top = self.GRAPH_STEP if graph == "step" else self.GRAPH_FRAME
         self.model = Model.from_scene(scene)
         self.params = self.model.params()
         self.stats = StepStats()
@@ -502,6 +512,10 @@ class Simulation:
 
     # ------------------------------------------------------------------ the graph path
 
+    #: graph levels, tried from the top: a whole frame (device-side step loop), one step (host loop over
+    #: captured steps; PCISPH still iterates on the device), none (the host loop)
+    GRAPH_FRAME, GRAPH_STEP, GRAPH_NONE = 2, 1, 0
+
     def _init_graph_path(self) -> None:
         """Device-side loop counters and the step's device-loop passes (see ``graph`` in the class docstring)."""
         self.graph_reason = None
@@ -509,10 +523,11 @@ class Simulation:
             self.graph_reason = "emitters schedule particles from the host"
         elif self.graph_requested and self.profile:
             self.graph_reason = "profiling times each pass from the host"
-        self.use_graph = self.graph_requested and self.graph_reason is None
+        self.graph_level = self._graph_top if self.graph_requested and self.graph_reason is None else self.GRAPH_NONE
         self._graphs: dict = {}
+        self._launched: set = set()  # graphs that have run once (their failures are real errors, not capability)
         self._graph_frames = 0
-        if not self.use_graph:
+        if self.graph_level == self.GRAPH_NONE:
             return
         dev = self.device
         self.keep_stepping = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -524,6 +539,19 @@ class Simulation:
             self.pcisph_keep_iterating = wp.zeros(1, dtype=wp.int32, device=dev)
             self.pcisph_totals = wp.zeros(5, dtype=float, device=dev)
         self.graph_passes = self._build_passes(device_loops=True)
+
+    @property
+    def use_graph(self) -> bool:
+        """Whether frames run on captured graphs (a whole frame, or one step at a time)."""
+        return self.graph_level != self.GRAPH_NONE
+
+    def _downgrade(self, err: BaseException, what: str) -> None:
+        """This device cannot run graphs of this level: one warning, then the next level down."""
+        detail = f"{type(err).__name__}: {' '.join(str(err).split())[:200]}"
+        self.graph_level -= 1
+        self.graph_reason = f"{what} failed ({detail})"
+        then = "one captured graph per step" if self.graph_level == self.GRAPH_STEP else "the host loop"
+        warnings.warn(f"{self.graph_reason}; running {then} instead", RuntimeWarning, stacklevel=4)
 
     def _graph_step(self) -> None:
         for _, run in self.graph_passes:
@@ -544,71 +572,99 @@ class Simulation:
         ik = self.turbulence.kernels
         return (self.state.count, ik.count if ik is not None else 0)
 
-    def _capture(self, body):
-        """A graph of ``body``'s launches, or None (with a one-line warning, and the host loop from then on)
-        when this device or driver cannot capture them; nothing runs while capturing, so no state changes."""
+    def _graph(self, level: int):
+        """The cached graph of ``level`` for the current launch dimensions, captured on first use (None: cannot).
+
+        Nothing runs while capturing, so a failed capture changes no state."""
+        key = (level, *self._graph_key())
+        graph = self._graphs.get(key)
+        if graph is not None:
+            return graph
+        s = self.state
+
+        def frame_body():
+            self._launch(frame_loop_start, 1, [s.sim_time, s.frame_end, s.step_count, self.frame_first_step, self.keep_stepping])
+            wp.capture_while(self.keep_stepping, self._graph_frame_body)
+
         try:
             with wp.ScopedCapture(device=self.device) as capture:
-                body()
-            return capture.graph
+                (frame_body if level == self.GRAPH_FRAME else self._graph_step)()
         except Exception as err:  # e.g. a driver without conditional graph nodes
-            self.use_graph = False
-            self.graph_reason = f"graph capture failed ({type(err).__name__}: {' '.join(str(err).split())[:200]})"
-            warnings.warn(f"{self.graph_reason}; running the host loop instead", RuntimeWarning, stacklevel=3)
+            self._downgrade(err, "graph capture")
             return None
+        if len(self._graphs) >= 8:  # instant-kernel counts change every frame: keep a few graphs, not all
+            self._graphs.pop(next(iter(self._graphs)))
+        self._graphs[key] = capture.graph
+        return capture.graph
 
-    def _frame_graph(self):
-        key = self._graph_key()
-        graph = self._graphs.get(key)
-        if graph is None:
-            s = self.state
+    def _launch_graph(self, graph) -> bool:
+        """Launch ``graph``; False (and a level down) if its first launch cannot even be instantiated.
 
-            def frame_body():
-                self._launch(frame_loop_start, 1, [s.sim_time, s.frame_end, s.step_count, self.frame_first_step, self.keep_stepping])
-                wp.capture_while(self.keep_stepping, self._graph_frame_body)
+        CUDA instantiates a graph at its first launch, before anything runs, so such a failure (e.g.
+        memory-allocation nodes inside a conditional body) leaves the state as it was."""
+        if id(graph) in self._launched:
+            wp.capture_launch(graph)
+            return True
+        try:
+            wp.capture_launch(graph)
+        except RuntimeError as err:
+            self._graphs = {k: g for k, g in self._graphs.items() if g is not graph}
+            self._downgrade(err, "graph launch")
+            return False
+        self._launched.add(id(graph))
+        return True
 
-            graph = self._capture(frame_body)
-            if graph is None:
-                return None
-            if len(self._graphs) >= 4:  # instant-kernel counts change every frame: keep a few, not all
-                self._graphs.pop(next(iter(self._graphs)))
-            self._graphs[key] = graph
-        return graph
+    def _read_pcisph_totals(self, frame_end: bool) -> None:
+        if self.method != "pcisph":
+            return
+        totals = self.pcisph_totals.numpy()
+        self.stats.pressure_iterations += int(round(float(totals[0])))
+        if frame_end:
+            self.stats.max_density_error = max(self.stats.max_density_error, float(totals[1]))
+            self.last_pcisph = (int(totals[2]), float(totals[3]), float(totals[4]))
+        self.pcisph_totals.zero_()
 
     def run_steps(self, count: int) -> None:
         """``count`` steps with no frame bookkeeping (benchmarks): one captured step replayed on the graph path."""
-        if not (self.use_graph and self._graph_frames > 0):
-            for _ in range(count):
-                self.step()
-            self._graph_frames += 1  # the kernels are loaded now
+        graph = self._graph(self.GRAPH_STEP) if self.use_graph and self._graph_frames > 0 else None
+        if graph is not None and self._launch_graph(graph):
+            for _ in range(count - 1):
+                wp.capture_launch(graph)
+            self.stats.steps += count
+            self._read_pcisph_totals(frame_end=False)
             return
-        key = ("step", *self._graph_key())
-        graph = self._graphs.get(key)
-        if graph is None:
-            graph = self._capture(self._graph_step)
-            if graph is None:
-                return self.run_steps(count)
-            self._graphs[key] = graph
         for _ in range(count):
-            wp.capture_launch(graph)
-        self.stats.steps += count
-        if self.method == "pcisph":
-            totals = self.pcisph_totals.numpy()
-            self.stats.pressure_iterations += int(round(float(totals[0])))
-            self.pcisph_totals.zero_()
+            self.step()
+        self._graph_frames += 1  # the kernels are loaded now
 
-    def _advance_frame_graph(self, graph) -> None:
-        """The frame's step loop as one graph launch; counters read back once."""
-        steps_before = int(self.state.step_count.numpy()[0])
-        wp.capture_launch(graph)
-        steps = int(self.state.step_count.numpy()[0]) - steps_before
-        self.stats.steps += steps
-        if self.method == "pcisph" and steps:
-            totals = self.pcisph_totals.numpy()
-            self.stats.pressure_iterations += int(round(float(totals[0])))
-            self.stats.max_density_error = max(self.stats.max_density_error, float(totals[1]))
-            self.last_pcisph = (int(totals[2]), float(totals[3]), float(totals[4]))
-            self.pcisph_totals.zero_()
+    def _advance_frame_graph(self, target: float) -> bool:
+        """The frame on graphs: one launch for the whole frame, else one per step; False: use the host loop."""
+        if self.graph_level == self.GRAPH_FRAME:
+            graph = self._graph(self.GRAPH_FRAME)
+            steps_before = int(self.state.step_count.numpy()[0])
+            if graph is not None and self._launch_graph(graph):
+                steps = int(self.state.step_count.numpy()[0]) - steps_before
+                self.stats.steps += steps
+                if steps:
+                    self._read_pcisph_totals(frame_end=True)
+                return True
+        if self.graph_level == self.GRAPH_STEP:
+            graph = self._graph(self.GRAPH_STEP)
+            if graph is not None:
+                steps = 0
+                while self.time < target:
+                    if not self._launch_graph(graph):
+                        break
+                    steps += 1
+                    if steps % 64 == 0:
+                        self._check_health()
+                else:
+                    self.stats.steps += steps
+                    if steps:
+                        self._read_pcisph_totals(frame_end=True)
+                    return True
+                self.stats.steps += steps  # a first launch that failed ran nothing; the host loop goes on from here
+        return False
 
     # ------------------------------------------------------------------ frames
 
@@ -628,10 +684,8 @@ class Simulation:
         self.turbulence.start_frame(self.frame_index)
         guard = 0
         emitting = bool(self.sources.sources)
-        graph = self._frame_graph() if self.use_graph and self._graph_frames > 0 else None
-        if graph is not None:
-            self._advance_frame_graph(graph)
-        else:  # the host loop (and the graph path's first frame, which loads every kernel before any capture)
+        on_graphs = self.use_graph and self._graph_frames > 0 and self._advance_frame_graph(target)
+        if not on_graphs:  # the host loop (and the graph path's first frame, which loads every kernel before any capture)
             while True:
                 t = self.time
                 if t >= target:

@@ -90,3 +90,41 @@ def test_a_failing_capture_falls_back_to_the_host_loop(monkeypatch):
     assert not sim.use_graph and "conditional nodes" in sim.graph_reason
     sim.advance_frame()
     assert sim.frame_index == 3 and sim.time == pytest.approx(3 * sim.scene.output.frame_dt)
+
+
+def test_a_graph_that_cannot_be_instantiated_falls_back_one_level(monkeypatch):
+    """CUDA instantiates a graph at its first launch; if the frame graph cannot be (seen on an H100: memory
+    allocation nodes of the hash-grid build inside the step loop's conditional body), the run goes on with
+    one captured graph per step, and computes the same frames."""
+    _, host_stats, host = _run(METHOD, graph=False)
+    sim = Simulation(load_scene(SCENES / "quick.toml", METHOD), device=DEVICE, graph=True)
+    real = wp.capture_launch
+    refused = []
+
+    def first_frame_graph_refused(graph, *args, **kwargs):
+        if not refused:
+            refused.append(graph)
+            raise RuntimeError("Graph creation error: Warp CUDA error 1: invalid argument")
+        return real(graph, *args, **kwargs)
+
+    monkeypatch.setattr(wp, "capture_launch", first_frame_graph_refused)
+    with pytest.warns(RuntimeWarning, match="graph launch failed"):
+        for _ in range(4):
+            sim.advance_frame()
+    assert sim.graph_level == sim.GRAPH_STEP and sim.use_graph
+    stats, frame = sim.reset_stats(), sim.frame()
+    assert stats.steps == host_stats.steps
+    if EXACT:
+        assert stats.pressure_iterations == host_stats.pressure_iterations
+        assert np.array_equal(frame.positions, host.positions)
+
+
+def test_step_level_graphs_equal_host_loop_frames():
+    """The CUDA default: one captured graph per step (PCISPH iterating on the device)."""
+    _, host_stats, host = _run(METHOD, graph=False)
+    sim, stats, frame = _run(METHOD, graph="step")
+    assert sim.graph_level == sim.GRAPH_STEP and stats.steps == host_stats.steps
+    if EXACT:
+        assert stats.pressure_iterations == host_stats.pressure_iterations
+        assert np.array_equal(frame.positions, host.positions)
+        assert np.array_equal(frame.point_data["vorticity_small"], host.point_data["vorticity_small"])

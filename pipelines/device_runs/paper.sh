@@ -52,6 +52,19 @@ scenes)
   (cd "$R" && pick stream_conventional 50 100 150 | tar -cf "$OUT/stream_conventional.tar" -T -)
   (cd "$R" && { pick dam_break_method 50 100 150; pick dam_break_conventional 50 100 150; } | tar -cf "$OUT/dam_break.tar" -T -)
   (cd "$R" && tar -czf "$OUT/logs_scenes.tgz" *.log *.txt *.jsonl */run.json */timings.csv */*.pvd) ;;
+verify)  # the graph driver on CUDA, the dam break's Table 1 row, a short sweep, the 10x dam break (a tight lease)
+  TURBSPH_TEST_DEVICE=cuda timeout 90 python -m pytest -q -x -p no:cacheprovider tests/test_graph.py tests/test_turbulence.py \
+    > "$R/cuda_tests.log" 2>&1; echo "cuda tests rc=$?"; tail -3 "$R/cuda_tests.log"; cp "$R/cuda_tests.log" "$OUT/"
+  run dam_break_method 60 sample_scenes/dam_break.toml
+  run dam_break_conventional 40 sample_scenes/dam_break.toml $OFF
+  for n in dam_break_method dam_break_conventional; do tail -2 "$R/$n/timings.csv" 2>/dev/null; grep -o '"step_loop": "[^"]*"' "$R/$n/run.json"; done
+  (cd "$R" && { pick dam_break_method 50 100 150; pick dam_break_conventional 50 100 150; ls *.log; } | tar -czf "$OUT/dam_break.tgz" -T -)
+  timeout 130 python -m pipelines.cli bench speed --device cuda --sizes 24k,1M --loops graph,host --profile --min-seconds 1 \
+    --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -30
+  J=$OUT/table1_10x.jsonl
+  b() { timeout "$1" python -m pipelines.bench_speed "${@:2}" --device cuda --json "$J" 2>&1 | grep -v '^Module' | tail -1; }
+  b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional
+  b 70 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method ;;
 sweep|rest)
   timeout 330 python -m pipelines.cli bench speed --device cuda --sizes "${SIZES:-24k,250k,1M,4M}" --loops graph,host --profile --min-seconds 1.5 \
     --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -45
