@@ -147,10 +147,14 @@ class Simulation:
         device, the host checking the time between steps. False: the host
         loop (dozens of launches and a read per PCISPH iteration per step).
         A level the device cannot capture or instantiate falls back to the
-        next with a one-line warning. Default: ``"step"`` on CUDA (the frame
-        level failed to instantiate on an H100, see docs/performance.md),
-        the host loop on the CPU (the reference path). Scenes with emitters
-        always use the host loop (emission is scheduled on the host).
+        next with a one-line warning. The fluid hash grid is built eagerly
+        before each captured step (Warp's radix sort cannot run inside a
+        captured CUDA graph: on an H100 the frame level failed to instantiate
+        and steps captured with the build in them went wrong), so the frame
+        level exists on the CPU only and CUDA gets at most the step level.
+        Default: the host loop everywhere (the graph levels are opt-in until
+        the step level is verified on a GPU; docs/performance.md). Scenes with
+        emitters always use the host loop (emission is scheduled on the host).
     """
 
     def __init__(self, scene: Scene, *, device: Optional[str] = None, profile: bool = False, graph: Optional[bool] = None):
@@ -159,11 +163,11 @@ class Simulation:
         self.device = wp.get_device(device or default_device())
         self.profile = profile
         if graph is None:
-            graph = "step" if self.device.is_cuda else False
+            graph = False
         if graph not in (True, False, "frame", "step"):
             raise ValueError(f"graph must be True, False, 'frame' or 'step', got {graph!r}")
         self.graph_requested = graph is not False
-        self._graph_top = self.GRAPH_STEP if graph == "step" else self.GRAPH_FRAME
+        self._graph_top = self.GRAPH_STEP if graph == "step" or self.device.is_cuda else self.GRAPH_FRAME
         self.model = Model.from_scene(scene)
         self.params = self.model.params()
         self.stats = StepStats()
@@ -367,7 +371,10 @@ class Simulation:
 
     def _build_passes(self, device_loops: bool = False) -> list[tuple[str, Callable[[], None]]]:
         """The step as named passes; ``device_loops``: PCISPH iterates in a device-side loop (graph path)."""
-        passes = [("time step", self._time_step), ("neighbors", self._neighbors), ("density", self._density)]
+        # graph path: the grid build runs eagerly before each captured step (its radix sort acquires a
+        # temporary buffer that a captured graph cannot own), so the captured step only queries
+        neighbors = self._query_neighbors if device_loops else self._neighbors
+        passes = [("time step", self._time_step), ("neighbors", neighbors), ("density", self._density)]
         if self.method == "wcsph":
             passes += [("pressure (Tait)", self._equation_of_state), ("velocity at t", self._extrapolate), ("forces", self._forces_wcsph)]
         else:
@@ -391,11 +398,19 @@ class Simulation:
         self._launch(choose_time_step, 1, [self.control, self.params, s.frame_end, s.sim_time, s.max_speed, s.max_accel, s.dt, s.dt_prev, s.flags, s.last_step])
 
     def _neighbors(self):
+        self._build_grid()
+        self._query_neighbors()
+
+    def _build_grid(self):
+        """The fluid hash grid at the current positions (never inside a captured CUDA graph: see the graph path)."""
+        s, n = self.state, self.state.count
+        if n:
+            self.fluid_nb.build_grid(s.x[:n])
+
+    def _query_neighbors(self):
         s, n = self.state, self.state.count
         if n == 0:
             return
-        xs = s.x[:n]
-        self.fluid_nb.build_grid(xs)
         self.fluid_nb.query(s.x, s.x, n, self.params)
         if self.has_boundary:
             self.bnd_nb.query(self.bx, s.x, n, self.params)
@@ -559,6 +574,7 @@ class Simulation:
 
     def _graph_frame_body(self) -> None:
         s = self.state
+        self._build_grid()  # inside the captured loop: the frame level is CPU-only (see the class docstring)
         self._graph_step()
         self._launch(
             frame_loop_continue,
@@ -627,8 +643,10 @@ class Simulation:
     def run_steps(self, count: int) -> None:
         """``count`` steps with no frame bookkeeping (benchmarks): one captured step replayed on the graph path."""
         graph = self._graph(self.GRAPH_STEP) if self.use_graph and self._graph_frames > 0 else None
+        self._build_grid()
         if graph is not None and self._launch_graph(graph):
             for _ in range(count - 1):
+                self._build_grid()
                 wp.capture_launch(graph)
             self.stats.steps += count
             self._read_pcisph_totals(frame_end=False)
@@ -653,6 +671,7 @@ class Simulation:
             if graph is not None:
                 steps = 0
                 while self.time < target:
+                    self._build_grid()
                     if not self._launch_graph(graph):
                         break
                     steps += 1

@@ -128,3 +128,25 @@ def test_step_level_graphs_equal_host_loop_frames():
         assert stats.pressure_iterations == host_stats.pressure_iterations
         assert np.array_equal(frame.positions, host.positions)
         assert np.array_equal(frame.point_data["vorticity_small"], host.point_data["vorticity_small"])
+
+
+def test_step_graphs_never_capture_the_hash_grid_build():
+    """On an H100 a hash-grid build (radix sort) inside a captured graph lost its sort buffer and the run
+    went NaN; the step level must build the grid eagerly, outside every capture."""
+    sim = Simulation(load_scene(SCENES / "quick.toml", METHOD), device=DEVICE, graph="step")
+    builds, real = [], sim.fluid_nb.build_grid
+
+    def build_grid(x):
+        builds.append(sim.device.is_capturing)
+        real(x)
+
+    sim.fluid_nb.build_grid = build_grid
+    for _ in range(3):
+        sim.advance_frame()
+    assert sim.graph_level == sim.GRAPH_STEP
+    assert builds and not any(builds)
+
+
+def test_cuda_default_is_the_host_loop():
+    sim = Simulation(load_scene(SCENES / "quick.toml"), device=DEVICE)
+    assert not sim.use_graph
