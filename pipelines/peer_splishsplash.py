@@ -44,6 +44,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Optional, Sequence
 
+from solver.scene import CONVENTIONAL_OVERRIDES
+
 REPO = Path(__file__).resolve().parent.parent
 SCENE_TOML = "sample_scenes/dam_break.toml"
 GL_DISPATCH = "/lib/x86_64-linux-gnu/libGLdispatch.so.0"
@@ -52,7 +54,7 @@ COLUMN_LO, COLUMN_HI = (0.0, 0.0, 0.0), (0.4, 0.8, 0.6)
 RADIUS = 0.01  # SPlisHSPlasH particle radius: spacing 2r = 0.02 m, as ours
 RHO0 = 1000.0
 NU = 1.0e-5
-CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
+CONVENTIONAL = list(CONVENTIONAL_OVERRIDES)
 
 # SPlisHSPlasH cases. simulationMethod: 0 WCSPH, 1 PCISPH, 4 DFSPH; boundaryHandlingMethod: 0 Akinci 2012 particles
 # (as ours), 2 Bender 2019 volume maps (SPlisHSPlasH's default; in this scene WCSPH blew up with them at 0.2-0.5 ms,
