@@ -1,0 +1,58 @@
+"""The speed, Poisson-disk and long-run benchmark verbs, run as a user runs them (small sizes, CPU).
+
+They are instruments, not timings: the checks are the table and JSON they promise, their known
+relations (steps x particles / seconds = particle-steps/s, a conventional row has no turbulence passes)
+and one-line errors for bad input.
+"""
+
+from __future__ import annotations
+
+import json
+
+from test_cli import QUICK, assert_bad_input, run_cli
+
+
+def test_bench_speed_writes_rows_that_add_up(tmp_path):
+    out = tmp_path / "speed.json"
+    proc = run_cli("bench", "speed", "--device", "cpu", "--sizes", "3k", "--warmup-steps", "2", "--batch", "2",
+                   "--min-seconds", "0.05", "--profile", "--json", out, "--markdown", tmp_path / "speed.md", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = json.loads(out.read_text())
+    assert [r["variant"] for r in rows] == ["conventional", "method"]
+    for r in rows:
+        assert abs(r["fluid_particles"] - 3000) <= 300 and r["steps"] >= 2
+        assert abs(r["particle_steps_per_second"] - r["steps"] * r["fluid_particles"] / r["wall_seconds"]) < 1e-6 * r["particle_steps_per_second"]
+        assert r["bytes_per_particle"] > 0 and r["frame_snapshot_ms"] > 0
+    conventional, method = rows
+    assert not any("vorticity" in k for k in conventional["pass_ms_per_step"])
+    assert {"vorticity small (SSV)", "vorticity normal (SPH curl)", "vorticity large (instant kernels)"} <= set(method["pass_ms_per_step"])
+    assert "| conventional | host |" in (tmp_path / "speed.md").read_text()
+
+
+def test_bench_speed_refuses_a_bad_size():
+    assert_bad_input(run_cli("bench", "speed", "--device", "cpu", "--sizes", "lots"), "--sizes", "lots")
+
+
+def test_bench_poisson_rows(tmp_path):
+    out = tmp_path / "poisson.json"
+    proc = run_cli("bench", "poisson", "--device", "cpu", "--sizes", "3k,6k", "--repeats", "1", "--json", out, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = json.loads(out.read_text())
+    assert len(rows) == 2 and rows[1]["particles"] > rows[0]["particles"]
+    assert all(r["kernels"] > 0 and r["seconds"] > 0 for r in rows)
+    assert "cost ratio" in proc.stdout
+
+
+def test_bench_long_run_records_every_frame(tmp_path):
+    out = tmp_path / "long.json"
+    proc = run_cli("bench", "long-run", QUICK, "--device", "cpu", "--steps", "40", "--json", out, "--plot", tmp_path / "long.png", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    r = json.loads(out.read_text())
+    assert r["outcome"] == "completed" and r["steps"] >= 40
+    assert len(r["records"]) == r["frames"] + 1 and r["records"][0]["steps"] == 0
+    assert all(rec["kinetic_energy"] >= 0 and rec["particles"] == 3360 for rec in r["records"])
+    assert (tmp_path / "long.png").stat().st_size > 10_000
+
+
+def test_bench_long_run_refuses_zero_steps():
+    assert_bad_input(run_cli("bench", "long-run", QUICK, "--device", "cpu", "--steps", "0"), "--steps")
