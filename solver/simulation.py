@@ -540,7 +540,7 @@ class Simulation:
             self.graph_reason = "profiling times each pass from the host"
         self.graph_level = self._graph_top if self.graph_requested and self.graph_reason is None else self.GRAPH_NONE
         self._graphs: dict = {}
-        self._launched: set = set()  # graphs that have run once (their failures are real errors, not capability)
+        self._launched = set()  # levels whose graphs have run once (a later failure is a real error, not capability)
         self._graph_frames = 0
         if self.graph_level == self.GRAPH_NONE:
             return
@@ -618,7 +618,7 @@ class Simulation:
 
         CUDA instantiates a graph at its first launch, before anything runs, so such a failure (e.g.
         memory-allocation nodes inside a conditional body) leaves the state as it was."""
-        if id(graph) in self._launched:
+        if self.graph_level in self._launched:
             wp.capture_launch(graph)
             return True
         try:
@@ -627,7 +627,7 @@ class Simulation:
             self._graphs = {k: g for k, g in self._graphs.items() if g is not graph}
             self._downgrade(err, "graph launch")
             return False
-        self._launched.add(id(graph))
+        self._launched.add(self.graph_level)
         return True
 
     def _read_pcisph_totals(self, frame_end: bool) -> None:
