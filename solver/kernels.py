@@ -46,11 +46,11 @@ def cubic_grad_w(d: wp.vec3, H: float) -> wp.vec3:
 
 
 @wp.func
-def filter_s(r: float, he: float) -> float:
-    """Low-pass filter weight S_ij(h_e) = (1 - (r/h_e)^2)^3 for r < h_e (Eq. 10)."""
+def filter_s(r2: float, he2: float) -> float:
+    """Low-pass filter weight S_ij(h_e) = (1 - (r/h_e)^2)^3 for r < h_e (Eq. 10), from r^2 and h_e^2 (no sqrt)."""
     s = float(0.0)
-    if r < he:
-        t = 1.0 - (r / he) * (r / he)
+    if r2 < he2:
+        t = 1.0 - r2 / he2
         s = t * t * t
     return s
 

@@ -17,7 +17,7 @@ Confinement (Eq. 6, Steinhoff & Underhill 1994):
 
 import warp as wp
 
-from ..kernels import cubic_grad_w
+from ..kernels import cubic_grad_w, filter_s
 from ..model import SphParams
 from ..neighbors import NeighborList, image_active, image_offset, pair_vector
 
@@ -82,8 +82,7 @@ def ssv_filter_velocity(
                 d = q - x[j]
                 r2 = wp.dot(d, d)
                 if r2 < r2_max:  # ~3/4 of the grid's candidates lie outside h_e: no velocity load, no weight for them
-                    t = 1.0 - r2 / r2_max
-                    sw = t * t * t  # S_ij(h_e) of Eq. 10 (kernels.filter_s)
+                    sw = filter_s(r2, r2_max)
                     uj = vel[j]
                     acc += sw * uj
                     acc_diag += sw * wp.cw_mul(uj, uj)
