@@ -446,20 +446,12 @@ class Simulation:
     def _pcisph_solve(self):
         s, n = self.state, self.state.count
         cfg = self.scene.solver.pcisph
-        clamp = 1 if cfg.clamp_negative_pressure else 0
         s.pressure.zero_()
         self.accel_p.zero_()
         iterations = 0
         mean_err = max_err = 0.0
         for it in range(cfg.max_iterations):
-            self.error_stats.zero_()
-            self._launch(predict_positions, n, [s.x, s.v_half, self.accel_np, self.accel_p, s.dt, self.x_pred])
-            self._launch(
-                correct_pressure,
-                n,
-                [self.x_pred, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure, self.error_stats],
-            )
-            self._launch(pressure_accelerations, n, [s.x, self.rho_pred, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.accel_p])
+            self._pcisph_predict_correct()
             iterations = it + 1
             if iterations >= cfg.min_iterations:
                 es = self.error_stats.numpy()
@@ -471,18 +463,24 @@ class Simulation:
         self.stats.max_density_error = max(self.stats.max_density_error, mean_err)
         self.last_pcisph = (iterations, mean_err, max_err)
 
-    def _pcisph_iteration(self):
+    def _pcisph_predict_correct(self):
+        """One PCISPH iteration's launches: predict x*, rho*, correct p (error into ``error_stats``), a_p."""
         s, n = self.state, self.state.count
-        cfg = self.scene.solver.pcisph
+        clamp = 1 if self.scene.solver.pcisph.clamp_negative_pressure else 0
         self.error_stats.zero_()
         self._launch(predict_positions, n, [s.x, s.v_half, self.accel_np, self.accel_p, s.dt, self.x_pred])
         self._launch(
             correct_pressure,
             n,
-            [self.x_pred, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.model.pcisph_delta_dt2, s.dt,
-             1 if cfg.clamp_negative_pressure else 0, self.rho_pred, s.pressure, self.error_stats],
+            [self.x_pred, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure, self.error_stats],
         )
         self._launch(pressure_accelerations, n, [s.x, self.rho_pred, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.accel_p])
+
+    def _pcisph_iteration(self):
+        """The device-loop body: one iteration, then the convergence test on the device."""
+        n = self.state.count
+        cfg = self.scene.solver.pcisph
+        self._pcisph_predict_correct()
         self._launch(
             pcisph_loop_continue,
             1,
