@@ -13,7 +13,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Callable, Optional, Union
 
 import numpy as np
 import warp as wp
@@ -157,7 +157,7 @@ class Simulation:
         emitters always use the host loop (emission is scheduled on the host).
     """
 
-    def __init__(self, scene: Scene, *, device: Optional[str] = None, profile: bool = False, graph: Optional[bool] = None):
+    def __init__(self, scene: Scene, *, device: Optional[str] = None, profile: bool = False, graph: Union[bool, str, None] = None):
         wp.init()
         self.scene = scene
         self.device = wp.get_device(device or default_device())
@@ -539,7 +539,7 @@ class Simulation:
         self.graph_level = self._graph_top if self.graph_requested and self.graph_reason is None else self.GRAPH_NONE
         self._graphs: dict = {}
         self._launched = set()  # levels whose graphs have run once (a later failure is a real error, not capability)
-        self._graph_frames = 0
+        self._kernels_loaded = False  # graphs are captured only once a host-loop frame has loaded every kernel
         if self.graph_level == self.GRAPH_NONE:
             return
         dev = self.device
@@ -638,50 +638,45 @@ class Simulation:
             self.last_pcisph = (int(totals[2]), float(totals[3]), float(totals[4]))
         self.pcisph_totals.zero_()
 
-    def run_steps(self, count: int) -> None:
-        """``count`` steps with no frame bookkeeping (benchmarks): one captured step replayed on the graph path."""
-        graph = self._graph(self.GRAPH_STEP) if self.use_graph and self._graph_frames > 0 else None
+    def _step_on_graph(self) -> bool:
+        """One step as the captured step graph, the fluid grid built eagerly first; False: this device cannot
+        (the level went down, nothing ran) - run :meth:`step` instead."""
+        graph = self._graph(self.GRAPH_STEP)
+        if graph is None:
+            return False
         self._build_grid()
-        if graph is not None and self._launch_graph(graph):
-            for _ in range(count - 1):
-                self._build_grid()
-                wp.capture_launch(graph)
-            self.stats.steps += count
-            self._read_pcisph_totals(frame_end=False)
-            return
-        for _ in range(count):
-            self.step()
-        self._graph_frames += 1  # the kernels are loaded now
+        if not self._launch_graph(graph):
+            return False
+        self.stats.steps += 1
+        return True
 
-    def _advance_frame_graph(self, target: float) -> bool:
-        """The frame on graphs: one launch for the whole frame, else one per step; False: use the host loop."""
-        if self.graph_level == self.GRAPH_FRAME:
-            graph = self._graph(self.GRAPH_FRAME)
-            steps_before = int(self.state.step_count.numpy()[0])
-            if graph is not None and self._launch_graph(graph):
-                steps = int(self.state.step_count.numpy()[0]) - steps_before
-                self.stats.steps += steps
-                if steps:
-                    self._read_pcisph_totals(frame_end=True)
-                return True
-        if self.graph_level == self.GRAPH_STEP:
-            graph = self._graph(self.GRAPH_STEP)
-            if graph is not None:
-                steps = 0
-                while self.time < target:
-                    self._build_grid()
-                    if not self._launch_graph(graph):
-                        break
-                    steps += 1
-                    if steps % 64 == 0:
-                        self._check_health()
-                else:
-                    self.stats.steps += steps
-                    if steps:
-                        self._read_pcisph_totals(frame_end=True)
-                    return True
-                self.stats.steps += steps  # a first launch that failed ran nothing; the host loop goes on from here
-        return False
+    def run_steps(self, count: int) -> None:
+        """``count`` steps with no frame bookkeeping (benchmarks): captured steps replayed on the graph path."""
+        on_graph = self.use_graph and self._kernels_loaded
+        graph_steps = 0
+        for _ in range(count):
+            if on_graph and self._step_on_graph():
+                graph_steps += 1
+            else:
+                on_graph = False
+                self.step()
+        self._kernels_loaded = True
+        if graph_steps:
+            self._read_pcisph_totals(frame_end=False)
+
+    def _advance_frame_graph(self) -> bool:
+        """The whole frame as one graph launch, counters read back once; False: this level failed (one down)."""
+        graph = self._graph(self.GRAPH_FRAME)
+        if graph is None:
+            return False
+        steps_before = int(self.state.step_count.numpy()[0])
+        if not self._launch_graph(graph):
+            return False
+        steps = int(self.state.step_count.numpy()[0]) - steps_before
+        self.stats.steps += steps
+        if steps:
+            self._read_pcisph_totals(frame_end=True)
+        return True
 
     # ------------------------------------------------------------------ frames
 
@@ -701,19 +696,25 @@ class Simulation:
         self.turbulence.start_frame(self.frame_index)
         guard = 0
         emitting = bool(self.sources.sources)
-        on_graphs = self.use_graph and self._graph_frames > 0 and self._advance_frame_graph(target)
-        if not on_graphs:  # the host loop (and the graph path's first frame, which loads every kernel before any capture)
+        whole_frame = self.graph_level == self.GRAPH_FRAME and self._kernels_loaded and self._advance_frame_graph()
+        if not whole_frame:  # step by step: captured steps where the step level runs, else the host loop
+            graph_steps = 0
             while True:
                 t = self.time
                 if t >= target:
                     break
                 if emitting:
                     self.sources.emit_due(t, self.model.rest_density)
-                self.step()
+                if self.graph_level == self.GRAPH_STEP and self._kernels_loaded and self._step_on_graph():
+                    graph_steps += 1
+                else:
+                    self.step()
                 guard += 1
                 if guard % 64 == 0:
                     self._check_health()
-        self._graph_frames += 1
+            if graph_steps:
+                self._read_pcisph_totals(frame_end=True)
+        self._kernels_loaded = True  # the first frame runs on the host loop: every kernel is loaded before any capture
         self._check_health()
         if self.sources.removes:
             self.sources.remove_outflow(margin=self.model.support)
