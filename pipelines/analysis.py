@@ -429,11 +429,18 @@ def boundary_distance(points: np.ndarray, record: Mapping, *, skip_faces: Sequen
     return dist
 
 
+def _ranks(values: np.ndarray) -> np.ndarray:
+    """0-based ranks (ties in order of appearance), for Spearman's correlation as Pearson's of ranks."""
+    r = np.empty(len(values))
+    r[np.argsort(values, kind="stable")] = np.arange(len(values))
+    return r
+
+
 def scale_locality(series: Series, record: Mapping, *, frames: Sequence[int] | None = None, band: float | None = None) -> list[dict]:
     """Where each vorticity scale lives (the claims of the paper's Section 5.1), per frame.
 
-    For each frame: per scale, the mean magnitude within ``band`` (default 2 H) of a side wall
-    (``wall_ratio_<scale>``) or of an obstacle (``obstacle_ratio_<scale>``) over the mean of the particles
+    For each frame: per scale, the mean magnitude within ``band`` (default 2 H) of a wall (every closed
+    domain face but the floor; ``wall_ratio_<scale>``) or of an obstacle (``obstacle_ratio_<scale>``) over the mean of the particles
     farther than ``band`` from both (> 1: concentrated there). The floor (the face
     gravity points to) is left out: a stream is a shallow sheet within 2 H of the floor almost everywhere,
     and the paper's bottom view looks through it. Then the Spearman rank
@@ -464,17 +471,11 @@ def scale_locality(series: Series, record: Mapping, *, frames: Sequence[int] | N
             inner = m[far].mean() if far.any() else np.nan
             for name, mask in (("wall", near_wall), ("obstacle", near_obstacle)):
                 row[f"{name}_ratio_{s}"] = float(m[mask].mean() / inner) if mask.any() and inner > 0 else float("nan")
-
-        def ranks(v):
-            r = np.empty(len(v))
-            r[np.argsort(v, kind="stable")] = np.arange(len(v))
-            return r
-
         if "small" in mags:
-            rs = ranks(mags["small"])
+            rs = _ranks(mags["small"])
             for s in ("large", "normal"):
                 if s in mags:
-                    row[f"spearman_{s[0].upper()}S"] = float(np.corrcoef(ranks(mags[s]), rs)[0, 1])
+                    row[f"spearman_{s[0].upper()}S"] = float(np.corrcoef(_ranks(mags[s]), rs)[0, 1])
             if "large" in mags:
                 top_s = mags["small"] >= np.quantile(mags["small"], 0.9)
                 top_l = mags["large"] >= np.quantile(mags["large"], 0.9)

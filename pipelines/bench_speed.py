@@ -79,8 +79,6 @@ def run_benchmark(scene_path: str, *, device: str, frames: int, warmup: int, ove
     }
 
 
-
-
 DEFAULT_SWEEP_SCENE = "sample_scenes/dam_break.toml"
 
 
@@ -148,7 +146,7 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
     from solver.scene import load_scene
     from solver.simulation import Simulation, estimated_bytes
 
-    spacing, lattice = spacing_for_count(scene_path, target, overrides)
+    spacing, _ = spacing_for_count(scene_path, target, overrides)
     extra = [*overrides, f"particles.spacing={spacing}", *(CONVENTIONAL if variant == "conventional" else ())]
     scene = load_scene(scene_path, extra)
     dev = wp.get_device(device)
