@@ -15,15 +15,19 @@ export PYTHONPATH=$PWD:$T/vtk_site:$T/warp_site:${PYTHONPATH:-}
 OUT=${OUT:-/tmp/out}
 R=$T/turbsph_runs
 mkdir -p "$R" "$OUT"
-OFF="--set turbulence.hermite=false --set turbulence.large.k=0 --set turbulence.normal.k=0 --set turbulence.small.k=0"
 MODE=$1
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv | tee "$R/gpu_$MODE.txt" "$OUT/gpu_$MODE.txt"
 python -c "import warp, vtkmodules.vtkIOXML; print('warp', warp.config.version, 'vtk ok')" || exit 3
+# the conventional twin: solver.scene.CONVENTIONAL_OVERRIDES as --set arguments
+OFF=$(python -c "from solver.scene import CONVENTIONAL_OVERRIDES as c; print(' '.join('--set ' + o for o in c))")
 run() {  # run NAME LIMIT_S ARGS...: `turbsph run` on cuda into $R/NAME
   local name=$1 lim=$2; shift 2
   local t0=$SECONDS
   timeout "$lim" python -m pipelines.cli run "$@" --device cuda --out "$R/$name" --overwrite --quiet --checkpoint-every 0 > "$R/$name.log" 2>&1
   echo "run $name: rc=$? $((SECONDS - t0)) s; $(tail -c 300 "$R/$name.log" | tr '\n' ' ')" | tee -a "$R/summary_$MODE.txt"
+}
+b() {  # b LIMIT_S SCENE ARGS...: whole frames, no output (python -m pipelines.bench_speed), one JSON line into $J
+  timeout "$1" python -m pipelines.bench_speed "${@:2}" --device cuda --json "$J" 2>&1 | grep -v '^Module' | tail -1
 }
 pick() {  # pick NAME FRAMES...: the run's records and the named frames, as a file list relative to $R
   local name=$1; shift
@@ -42,7 +46,6 @@ scenes)
   for n in stream_method stream_conventional dam_break_method dam_break_conventional; do tail -2 "$R/$n/timings.csv" 2>/dev/null; done
   # Table 1 at 10x the paper's counts (whole runs, no output: python -m pipelines.bench_speed)
   J=$R/table1_10x.jsonl
-  b() { timeout "$1" python -m pipelines.bench_speed "${@:2}" --device cuda --json "$J" 2>&1 | grep -v '^Module' | tail -1; }
   b 70 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional
   b 90 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method
   b 90 sample_scenes/stream.toml --frames 149 --warmup 1 --set particles.spacing=0.0058 $OFF --label stream450k_conventional
@@ -62,7 +65,6 @@ verify)  # the graph driver on CUDA, the dam break's Table 1 row, a short sweep,
   timeout 130 python -m pipelines.cli bench speed --device cuda --sizes 24k,1M --loops graph,host --profile --min-seconds 1 \
     --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -30
   J=$OUT/table1_10x.jsonl
-  b() { timeout "$1" python -m pipelines.bench_speed "${@:2}" --device cuda --json "$J" 2>&1 | grep -v '^Module' | tail -1; }
   b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional
   b 70 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method ;;
 sweep|rest)
