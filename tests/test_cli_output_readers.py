@@ -8,10 +8,8 @@ pvpython, and a headless pvbatch screenshot under Xvfb.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,19 +24,15 @@ COMPONENTS = {"velocity": 3, "speed": 1, "density": 1, "pressure": 1, "id": 1}
 
 PVPYTHON = shutil.which("pvpython")
 PVBATCH = shutil.which("pvbatch")
-from xvfb import XVFB, xvfb_server
+from test_cli import run_cli
+from xvfb import XVFB, paraview_env, xvfb_server
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     """(folder, pvd path, fluid particle count) of one CLI run."""
     out = tmp_path_factory.mktemp("readers") / "quick_run"
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.cli", "run", str(QUICK), "--out", str(out), "--frames", str(FRAMES), "--device", "cpu", "--quiet"],
-        cwd=REPO, env=env, capture_output=True, text=True, timeout=300,
-    )
+    proc = run_cli("run", QUICK, "--out", out, "--frames", FRAMES, "--device", "cpu", "--quiet", timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     record = json.loads((out / "run.json").read_text())
     n = int(record["fluid_particles"])
@@ -112,11 +106,6 @@ def test_vtk_io_read_series(run):
             check_arrays(arrays, n, f"read_series frame {i}")
             fields = series.field_data(i)
             assert fields["scene"] == "quick" and abs(fields["time"] - TIMES[i]) < 1e-9
-
-
-def paraview_env() -> dict:
-    """ParaView brings its own Python, VTK and numpy: keep the venv's out of its way."""
-    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "DISPLAY")}
 
 
 PV_READ_SCRIPT = r"""
@@ -223,9 +212,7 @@ def test_pvbatch_screenshot_under_xvfb(run, tmp_path, xvfb):
     script = tmp_path / "shot.py"
     script.write_text(PV_SHOT_SCRIPT)
     png = tmp_path / "quick.png"
-    env = paraview_env()
-    env["DISPLAY"] = xvfb
-    proc = subprocess.run([PVBATCH, str(script), str(pvd), str(png)], capture_output=True, text=True, timeout=180, env=env, cwd=tmp_path)
+    proc = subprocess.run([PVBATCH, str(script), str(pvd), str(png)], capture_output=True, text=True, timeout=180, env=paraview_env(xvfb), cwd=tmp_path)
     assert proc.returncode == 0 and "SHOT OK" in proc.stdout, proc.stdout[-2000:] + proc.stderr[-3000:]
     assert png.is_file() and png.stat().st_size > 0
 

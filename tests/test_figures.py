@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from test_cli import cli_env
 
 REPO = Path(__file__).resolve().parents[1]
 QUICK = REPO / "sample_scenes" / "quick.toml"
@@ -28,18 +28,12 @@ FRAMES = 3
 METHOD_SETTINGS = ["turbulence.large.k=1", "turbulence.normal.k=1", "turbulence.small.k=0.05", "turbulence.kernel_output=true"]
 
 
-def _env() -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    return env
-
-
 def _simulate(out: Path, settings: list[str]) -> None:
     command = [sys.executable, "-m", "pipelines.cli", "run", str(QUICK), "--out", str(out), "--frames", str(FRAMES),
                "--device", "cpu", "--quiet", "--set", "output.frame_rate=25"]
     for setting in settings:
         command += ["--set", setting]
-    proc = subprocess.run(command, cwd=REPO, env=_env(), capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(command, cwd=REPO, env=cli_env(), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
 
 
@@ -451,12 +445,12 @@ def test_turbsph_figure_command_line(runs, tmp_path):
 
     out = tmp_path / "cli_fig5.png"
     proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "figure", "figure5", str(runs["method"]), "--frames", "3",
-                           "--out", str(out), "--panel-size", "240x160"], cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=300)
+                           "--out", str(out), "--panel-size", "240x160"], cwd=tmp_path, env=cli_env(), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip().splitlines() == [str(out)]
     check_not_blank((imread(out)[:, :, :3] * 255).astype(np.uint8))
     proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "figure", "figure5", str(runs["conventional"])], cwd=tmp_path,
-                          env=_env(), capture_output=True, text=True, timeout=300)
+                          env=cli_env(), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "no vorticity fields" in proc.stderr, proc.stderr
 
 

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 
 import numpy as np
 import pytest
+from xvfb import paraview_env
 
 from solver.frame import Frame
 from vtk_io import FrameWriter
@@ -60,11 +60,9 @@ def test_paraview_opens_the_series(tmp_path):
             writer.write(make_frame(index, time, count))
     script = tmp_path / "pv_read.py"
     script.write_text(PV_SCRIPT)
-    env = {key: value for key, value in os.environ.items()
-           if key not in ("DISPLAY", "PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
     completed = subprocess.run(
         [PVPYTHON, str(script), str(writer.pvd_path)],
-        capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path,
+        capture_output=True, text=True, timeout=120, env=paraview_env(), cwd=tmp_path,
     )
     assert completed.returncode == 0, completed.stderr[-2000:]
     lines = [line for line in completed.stdout.splitlines() if line.startswith("RESULT ")]

@@ -8,7 +8,6 @@ Skipped only where pvbatch / pvpython or Xvfb is not installed.
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import sys
@@ -21,7 +20,8 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PVBATCH = shutil.which("pvbatch")
 PVPYTHON = shutil.which("pvpython")
-from xvfb import XVFB, xvfb_server
+from test_cli import run_cli
+from xvfb import XVFB, paraview_env, xvfb_server
 FIELD = "vorticity_normal_magnitude"
 
 needs_paraview = pytest.mark.skipif(PVBATCH is None or XVFB is None, reason="pvbatch (ParaView) or Xvfb is not on PATH")
@@ -35,23 +35,12 @@ def script_path() -> Path:
     return Path(proc.stdout.strip()) / "open_series.py"
 
 
-def paraview_env(display: str | None = None) -> dict:
-    """ParaView brings its own Python, VTK and numpy: keep the venv's out of its way."""
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "DISPLAY")}
-    if display:
-        env["DISPLAY"] = display
-    return env
-
-
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("paraview_script") / "method"
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "run", str(REPO / "sample_scenes" / "quick.toml"), "--out", str(out),
-                           "--frames", "2", "--device", "cpu", "--quiet", "--set", "turbulence.large.k=1", "--set", "turbulence.normal.k=1",
-                           "--set", "turbulence.small.k=0.05", "--set", "turbulence.kernel_output=true"],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    proc = run_cli("run", REPO / "sample_scenes" / "quick.toml", "--out", out, "--frames", "2", "--device", "cpu", "--quiet",
+                   "--set", "turbulence.large.k=1", "--set", "turbulence.normal.k=1", "--set", "turbulence.small.k=0.05",
+                   "--set", "turbulence.kernel_output=true", timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return out
 

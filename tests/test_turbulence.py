@@ -1,11 +1,10 @@
 """The paper's turbulence terms: operators against known answers, switches, and stable runs."""
 
-import os
-
 import numpy as np
 import pytest
 import warp as wp
 from devices import DEVICE
+from test_cli import run_cli
 
 from solver.scene import CONVENTIONAL_OVERRIDES, load_scene
 from solver.simulation import Simulation
@@ -163,15 +162,11 @@ def test_instant_kernels_large_scale_vorticity_of_a_shear_wave(form, min_corr):
 
 
 def test_cli_writes_vorticity_fields_and_the_kernel_series(tmp_path):
-    import subprocess
-    import sys
-
     from vtk_io import read_series
 
-    repo = SCENES.parent
-    cmd = [sys.executable, "-m", "pipelines.cli", "run", str(SCENES / "quick.toml"), "--out", str(tmp_path / "run"), "--frames", "2", "--device", DEVICE, "--quiet"]
-    cmd += ["--set", "turbulence.large.k=1", "--set", "turbulence.normal.k=1", "--set", "turbulence.small.k=0.05", "--set", "turbulence.kernel_output=true"]
-    proc = subprocess.run(cmd, cwd=repo, env={**os.environ, "PYTHONPATH": os.pathsep.join([str(repo), os.environ.get("PYTHONPATH", "")])}, capture_output=True, text=True, timeout=300)
+    proc = run_cli("run", SCENES / "quick.toml", "--out", tmp_path / "run", "--frames", "2", "--device", DEVICE, "--quiet",
+                   "--set", "turbulence.large.k=1", "--set", "turbulence.normal.k=1", "--set", "turbulence.small.k=0.05",
+                   "--set", "turbulence.kernel_output=true", timeout=300)
     assert proc.returncode == 0, proc.stderr
     main = read_series(tmp_path / "run" / "quick.pvd")
     arrays = main.arrays(2)

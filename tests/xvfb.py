@@ -1,4 +1,5 @@
-"""One Xvfb X server for tests that render with ParaView's pvbatch (Debian's build needs an X server)."""
+"""ParaView test helpers: one Xvfb X server for pvbatch renders (Debian's build needs an X server), and the
+environment ParaView's own Python runs in."""
 
 from __future__ import annotations
 
@@ -11,6 +12,14 @@ import time
 from pathlib import Path
 
 XVFB = shutil.which("Xvfb")
+
+
+def paraview_env(display: str | None = None) -> dict:
+    """ParaView brings its own Python, VTK and numpy: keep the venv's out of its way (and set DISPLAY if given)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "DISPLAY")}
+    if display:
+        env["DISPLAY"] = display
+    return env
 
 
 def _free_display(first: int) -> int:
