@@ -64,11 +64,11 @@ def run_from_args(args) -> int:
     import warp as wp
 
     wp.config.quiet = True
-    from pipelines.bench_speed import parse_count
+    from pipelines.bench_speed import parse_sizes
     from solver.simulation import default_device
 
     try:
-        sizes = [parse_count(t) for t in args.sizes.split(",") if t.strip()]
+        sizes = parse_sizes(args.sizes)
     except ValueError as err:
         print(f"turbsph: error: {err}", file=sys.stderr)
         return 2

@@ -95,6 +95,11 @@ def parse_count(text: str) -> int:
     return int(round(value))
 
 
+def parse_sizes(text: str) -> list[int]:
+    """A ``--sizes`` list: '24k,250k,1M' -> [24000, 250000, 1000000] (ValueError names a bad entry)."""
+    return [parse_count(t) for t in text.split(",") if t.strip()]
+
+
 def fluid_lattice_count(scene) -> int:
     """Particles the scene's fluid blocks hold on its lattice (before overlap removal)."""
     from solver.geometry import fill_box
@@ -247,7 +252,7 @@ def run_sweep(args) -> int:
 
     device = args.device or default_device()
     try:
-        sizes = [parse_count(t) for t in args.sizes.split(",") if t.strip()]
+        sizes = parse_sizes(args.sizes)
     except ValueError as err:
         print(f"turbsph: error: {err}", file=sys.stderr)
         return 2
