@@ -29,6 +29,7 @@ def long_run(scene_path: str, *, steps: int, device: str, overrides=(), max_wall
     import numpy as np
     import warp as wp
 
+    from pipelines.bench_stability import fluid_energies
     from solver.scene import load_scene
     from solver.simulation import Simulation, SimulationError
 
@@ -43,17 +44,15 @@ def long_run(scene_path: str, *, steps: int, device: str, overrides=(), max_wall
 
     def record(frame_index: int) -> None:
         f = sim.frame()
-        u = f.point_data["velocity"].astype(np.float64)
-        x = f.positions.astype(np.float64)
+        kinetic, potential = fluid_energies(f, mass=mass, gravity=g, datum=floor)
         rho = f.point_data["density"].astype(np.float64)
-        kinetic = 0.5 * mass * float((u * u).sum())
-        n = len(x)
+        n = len(rho)
         dev = rho / rho0 - 1.0 if n else np.zeros(1)
         records.append({
             "frame": frame_index, "time": sim.time, "steps": sim.stats.steps, "particles": n,
             "kinetic_energy": kinetic, "kinetic_energy_per_particle": kinetic / max(n, 1),
-            "potential_energy": -mass * float(((x - floor) @ g).sum()),
-            "max_speed": float(np.sqrt((u * u).sum(axis=1)).max()) if n else 0.0,
+            "potential_energy": potential,
+            "max_speed": float(np.linalg.norm(f.point_data["velocity"].astype(np.float64), axis=1).max()) if n else 0.0,
             "mean_density_deviation": float(dev.mean()), "max_density_deviation": float(dev.max()),
             "wall_seconds": time.perf_counter() - t0,
         })

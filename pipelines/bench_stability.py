@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import re
@@ -95,6 +94,15 @@ def message_check(message: Optional[str]) -> dict:
     return {"clear": not missing, "missing": missing}
 
 
+def fluid_energies(frame, *, mass: float, gravity, datum) -> tuple[float, float]:
+    """(kinetic, gravitational potential) energy of a frame's fluid [J]: 1/2 m sum |u|^2 and -m sum (x - datum) . g."""
+    import numpy as np
+
+    u = frame.point_data["velocity"].astype(np.float64)
+    x = frame.positions.astype(np.float64)
+    return 0.5 * mass * float((u * u).sum()), -mass * float(((x - np.asarray(datum, dtype=np.float64)) @ np.asarray(gravity, dtype=np.float64)).sum())
+
+
 def run_trial(
     overrides: Sequence[str],
     *,
@@ -132,10 +140,7 @@ def run_trial(
     floor = np.asarray(scene.domain.lo, dtype=np.float64)
 
     def energies(frame) -> tuple[float, float]:
-        u = frame.point_data["velocity"].astype(np.float64)
-        x = frame.positions.astype(np.float64)
-        kinetic = 0.5 * mass * float((u * u).sum())
-        potential = -mass * float(((x - floor) @ g).sum())
+        kinetic, potential = fluid_energies(frame, mass=mass, gravity=g, datum=floor)
         return kinetic, kinetic + potential
 
     kinetic, total = [], []
