@@ -169,7 +169,6 @@ def sph_scene(case: dict, unitbox: Path, wall_gap: float) -> dict:
     """The SPlisHSPlasH scene (JSON dict) of one case: our column and fluid, our tank grown by ``wall_gap`` per face."""
     size = [h - l + 2 * wall_gap for l, h in zip(TANK_LO, TANK_HI)]
     centre = [(l + h) / 2 for l, h in zip(TANK_LO, TANK_HI)]
-    d = 2 * RADIUS
     # denseMode 0 puts round(extent / 2r) - 1 particles per axis, the first one 2r inside the block: a block one
     # spacing larger, shifted by -r, gives our lattice (cell centres 0.01 .. 0.39 etc., 20 x 40 x 30 particles).
     start = [l - RADIUS for l in COLUMN_LO]

@@ -43,7 +43,6 @@ def test_gradient_sums_to_zero_and_first_moment(jitter):
     # sum_j grad W_ij V_j = 0 on a symmetric neighbourhood; sum_j (x_j - x_i) (x) grad W_ij V_j = -I (first moment)
     d, H = 0.01, 0.02
     off = lattice_offsets(d, H)
-    rng = np.random.default_rng(0)
     g = cubic_grad_w_np(off, H) * d**3
     assert np.abs(g.sum(axis=0)).max() < 1e-9
     fine = lattice_offsets(d / 8, H)

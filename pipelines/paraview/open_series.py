@@ -190,7 +190,8 @@ def main(argv):
     # one colour map per field (vorticity scales, speed), range over all frames
     fields = [f for f in TITLES if f in reader.PointData.keys()]
     ranges = {field: field_range_over_time(simple, reader, field) for field in fields}
-    luts = {field: colour_map(simple, field, ranges[field]) for field in fields}
+    for field in fields:
+        colour_map(simple, field, ranges[field])
     reader.UpdatePipeline(time)
     spacing = field_value(reader, "spacing", 0.02)
 

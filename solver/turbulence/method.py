@@ -152,7 +152,7 @@ class TurbulenceMethod:
         self._launch(confinement_force, s.count, [s.x, sc.carried, s.rho, sim.fluid_nb.lists, sim.params, strength, self.accel_ext])
 
     def _large(self):
-        sim, s = self.sim, self.sim.state
+        s = self.sim.state
         sc = self.scales["large"]
         self.kernels.compute(s.x, s.u, s.rho, s.count, sc.computed, self.direction_large)
         strength = self._evolve_and_confine(sc)
