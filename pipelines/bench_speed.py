@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import platform
 import sys
 import time
@@ -102,9 +103,9 @@ def parse_sizes(text: str) -> list[int]:
 
 def fluid_lattice_count(scene) -> int:
     """Particles the scene's fluid blocks hold on its lattice (before overlap removal)."""
-    from solver.geometry import fill_box
+    from solver.geometry import box_lattice_shape
 
-    return int(sum(len(fill_box(b.lo, b.hi, scene.particles.spacing)) for b in scene.fluid_blocks))
+    return sum(math.prod(box_lattice_shape(b.lo, b.hi, scene.particles.spacing)) for b in scene.fluid_blocks)
 
 
 def spacing_for_count(scene_path: str, target: int, overrides=()) -> tuple[float, int]:

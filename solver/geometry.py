@@ -15,7 +15,7 @@ Every shape has the same interface (see :class:`Shape`):
 * ``surface_mesh(resolution)`` -- ``(points, triangles)`` for visualization.
 * ``bounds()`` -- axis-aligned bounding box ``(lo, hi)``.
 
-Helpers: :func:`fill_box` (regular fluid lattice), :func:`remove_overlaps`
+Helpers: :func:`fill_box` (regular fluid lattice; :func:`box_lattice_shape` its size), :func:`remove_overlaps`
 (drop fluid particles too close to boundary particles).
 """
 
@@ -40,6 +40,7 @@ __all__ = [
     "Cylinder",
     "TriangleMesh",
     "DomainWalls",
+    "box_lattice_shape",
     "fill_box",
     "remove_overlaps",
     "dedupe_points",
@@ -243,6 +244,18 @@ def remove_overlaps(
     return f[~bad].copy(), int(bad.sum())
 
 
+def box_lattice_shape(lo: ArrayLike3, hi: ArrayLike3, spacing: float) -> tuple[int, int, int]:
+    """Particles per axis :func:`fill_box` puts in ``[lo, hi]``: floor(W / spacing), whole cells only."""
+    lo_v = np.array(_vec3(lo, "lo"))
+    hi_v = np.array(_vec3(hi, "hi"))
+    s = _positive(spacing, "spacing")
+    ext = hi_v - lo_v
+    if np.any(ext < 0):
+        raise GeometryError(f"fill_box: hi {tuple(hi_v)} below lo {tuple(lo_v)}")
+    n = np.maximum(np.floor(ext / s + 1e-6), 0).astype(np.int64)
+    return int(n[0]), int(n[1]), int(n[2])
+
+
 def fill_box(lo: ArrayLike3, hi: ArrayLike3, spacing: float) -> np.ndarray:
     """Regular lattice ``lo + spacing * (i + 0.5)`` whose spacing-sized cells lie inside ``[lo, hi]``.
 
@@ -256,13 +269,8 @@ def fill_box(lo: ArrayLike3, hi: ArrayLike3, spacing: float) -> np.ndarray:
     -------
     (n, 3) float64 array, x index slowest, z index fastest.
     """
-    lo_v = np.array(_vec3(lo, "lo"))
-    hi_v = np.array(_vec3(hi, "hi"))
-    s = _positive(spacing, "spacing")
-    ext = hi_v - lo_v
-    if np.any(ext < 0):
-        raise GeometryError(f"fill_box: hi {tuple(hi_v)} below lo {tuple(lo_v)}")
-    n = np.maximum(np.floor(ext / s + 1e-6), 0).astype(np.int64)
+    n = box_lattice_shape(lo, hi, spacing)
+    lo_v, s = np.array(_vec3(lo, "lo")), float(spacing)
     axes = [lo_v[a] + s * (np.arange(n[a]) + 0.5) for a in range(3)]
     grid = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.reshape(-1) for g in grid], axis=1).astype(np.float64)
