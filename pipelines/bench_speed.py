@@ -194,25 +194,68 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
         stats = sim.reset_stats()
         row["pass_ms_per_step"] = {k: 1e3 * v / profiled_steps for k, v in stats.pass_seconds.items()}
         sim.profile = False
-        t0 = time.perf_counter()
-        for _ in range(3):
-            sim.frame()
-        row["frame_snapshot_ms"] = 1e3 * (time.perf_counter() - t0) / 3
+        row.update(snapshot_costs(sim))
     del sim
     return row
+
+
+def snapshot_costs(sim, steps: int = 5, repeats: int = 3) -> dict:
+    """What writing a frame costs the stepping thread (synchronised timings, best or median of ``repeats``).
+
+    ``frame_sync_ms``: :meth:`Simulation.frame` (copy and assemble, all on the stepping thread);
+    ``snapshot_call_ms``: :meth:`Simulation.snapshot` returning (what the run loop pays now);
+    ``snapshot_stall_ms``: how much longer ``steps`` steps take right after a snapshot than without one
+    (the copies share the device's stream with the steps); ``snapshot_assembly_ms``: ``result()``, which
+    the writer thread does while the solver steps.
+    """
+    import numpy as np
+    import warp as wp
+
+    def run_steps() -> float:
+        wp.synchronize_device(sim.device)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            sim.step()
+        wp.synchronize_device(sim.device)
+        return time.perf_counter() - t0
+
+    sync = []
+    for _ in range(repeats):
+        wp.synchronize_device(sim.device)
+        t0 = time.perf_counter()
+        sim.frame()
+        sync.append(time.perf_counter() - t0)
+    base = min(run_steps() for _ in range(repeats))
+    call, stall, assembly = [], [], []
+    for _ in range(repeats):
+        wp.synchronize_device(sim.device)
+        t0 = time.perf_counter()
+        pending = sim.snapshot()
+        t1 = time.perf_counter()
+        for _ in range(steps):
+            sim.step()
+        wp.synchronize_device(sim.device)
+        t2 = time.perf_counter()
+        pending.result()
+        assembly.append(time.perf_counter() - t2)
+        call.append(t1 - t0)
+        stall.append(t2 - t0 - base)
+    ms = lambda v: 1e3 * float(np.median(v))  # noqa: E731
+    return {"frame_sync_ms": 1e3 * min(sync), "snapshot_call_ms": ms(call), "snapshot_stall_ms": max(ms(stall), 0.0),
+            "snapshot_assembly_ms": ms(assembly), "snapshot_steps": steps}
 
 
 def sweep_markdown(rows) -> str:
     """The sweep as a Markdown table (and a per-pass table when profiled)."""
     lines = [
-        "| variant | loop | solver | device | particles | ms/step | steps/s | particle-steps/s | PCISPH iter/step | bytes/particle | frame snapshot ms |",
+        "| variant | loop | solver | device | particles | ms/step | steps/s | particle-steps/s | PCISPH iter/step | bytes/particle | frame ms: sync / async call / stall |",
         "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         if "error" in r:
             lines.append(f"| {r['variant']} | | | | {r['target']:,} (target) | failed: {r['error'][:120]} | | | | | |")
             continue
-        snap = f"{r['frame_snapshot_ms']:.1f}" if "frame_snapshot_ms" in r else ""
+        snap = f"{r['frame_sync_ms']:.1f} / {r['snapshot_call_ms']:.2f} / {r['snapshot_stall_ms']:.1f}" if "snapshot_call_ms" in r else ""
         lines.append(
             f"| {r['variant']} | {'graph' if r.get('graph') else 'host'} | {r['method']} | {r['device_name']} | {r['fluid_particles']:,} | {r['ms_per_step']:.3f} | "
             f"{r['steps_per_second']:,.1f} | {r['particle_steps_per_second']:.3e} | {r['pressure_iterations_per_step']:.2f} | "

@@ -396,13 +396,13 @@ def cmd_run(args) -> int:
             table = csv.writer(fh)
             if ck is None:
                 table.writerow(TIMINGS_HEADER)
-                writer.write(sim.frame())
+                writer.write(sim.snapshot())
                 last_good = 0
                 checkpoint(0)
             for _ in range(frames - first):
                 sim.advance_frame()
                 stats = sim.reset_stats()
-                frame = sim.frame()
+                frame = sim.snapshot()  # copies run on while the next frame steps; the writer thread assembles it
                 writer.write(frame)
                 if kernel_writer is not None:
                     kernel_writer.write(sim.kernel_frame())
@@ -425,8 +425,15 @@ def cmd_run(args) -> int:
         _close_quietly(writer)
         _close_quietly(kernel_writer)
         progress.end_line()
-        print(f"turbsph: error: {_one_line(err)}", file=sys.stderr)
-        code = EXIT_OUTPUT
+        if isinstance(err, FrameWriteError) and isinstance(err.__cause__, SimulationError):
+            # a frame's copy, assembled on the writer thread, was not finite: the frames before it are on disk
+            last_good = (err.frame_index if err.frame_index is not None else last_good + 1) - 1
+            kept = f"frames 0..{last_good} are kept in {out}" if last_good >= 0 else f"no frame was written to {out}"
+            print(f"turbsph: error: {_one_line(err.__cause__)}; {kept}", file=sys.stderr)
+            code = EXIT_UNSTABLE
+        else:
+            print(f"turbsph: error: {_one_line(err)}", file=sys.stderr)
+            code = EXIT_OUTPUT
     except BaseException as err:  # interrupted, or a bug: keep what was written, record the run, then report
         _close_quietly(writer)
         _close_quietly(kernel_writer)

@@ -130,27 +130,6 @@ def keep_mask(x: wp.array(dtype=wp.vec3), lo: wp.vec3, hi: wp.vec3, open_lo: wp.
     keep[i] = k
 
 
-@wp.kernel
-def scatter_vec3(src: wp.array(dtype=wp.vec3), keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.vec3)):
-    i = wp.tid()
-    if keep[i] != 0:
-        dst[slot[i]] = src[i]
-
-
-@wp.kernel
-def scatter_float(src: wp.array(dtype=float), keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32), dst: wp.array(dtype=float)):
-    i = wp.tid()
-    if keep[i] != 0:
-        dst[slot[i]] = src[i]
-
-
-@wp.kernel
-def scatter_int(src: wp.array(dtype=wp.int32), keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32)):
-    i = wp.tid()
-    if keep[i] != 0:
-        dst[slot[i]] = src[i]
-
-
 @dataclass
 class _Source:
     settings: Emitter
@@ -194,10 +173,7 @@ class ParticleSources:
             cap = state.capacity
             self.keep = wp.zeros(cap, dtype=wp.int32, device=device)
             self.slot = wp.zeros(cap, dtype=wp.int32, device=device)
-            self.scratch3 = wp.zeros(cap, dtype=wp.vec3, device=device)
-            self.scratch1 = wp.zeros(cap, dtype=float, device=device)
-            self.scratchi = wp.zeros(cap, dtype=wp.int32, device=device)
-        self.extra_vec3 = list  # returns per-particle arrays of other modules (carried vorticity) to compact too
+        self.reorder = None  # solver.reorder.ParticleReorder, set by the simulation: permutes every carried array
 
     @property
     def active(self) -> bool:
@@ -251,14 +227,7 @@ class ParticleSources:
         kept = int(self.slot[n - 1 : n].numpy()[0] + self.keep[n - 1 : n].numpy()[0])  # read two ints, not two arrays
         if kept == n:
             return 0
-        for arr in [s.x, s.v_half, s.v_half_prev, s.u, s.accel, s.accel_prev, *self.extra_vec3()]:
-            wp.launch(scatter_vec3, dim=n, inputs=[arr, self.keep, self.slot, self.scratch3], device=self.device)
-            wp.copy(arr, self.scratch3, count=kept)
-        for arr in [s.rho, s.pressure]:
-            wp.launch(scatter_float, dim=n, inputs=[arr, self.keep, self.slot, self.scratch1], device=self.device)
-            wp.copy(arr, self.scratch1, count=kept)
-        wp.launch(scatter_int, dim=n, inputs=[s.ids, self.keep, self.slot, self.scratchi], device=self.device)
-        wp.copy(s.ids, self.scratchi, count=kept)
+        self.reorder.compact(self.keep, self.slot, n, kept)
         s.count = kept
         self.removed += n - kept
         return n - kept

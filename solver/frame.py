@@ -44,3 +44,29 @@ class Frame:
     @property
     def particle_count(self) -> int:
         return int(self.positions.shape[0])
+
+
+class PendingFrame:
+    """A frame whose arrays are still on their way from the device (:meth:`Simulation.snapshot`).
+
+    The scalars (``index``, ``time``, ``step``, ``particle_count``) are known at once; :meth:`result`
+    waits for the copies and assembles the :class:`Frame` (derived fields such as ``speed`` are computed
+    there), so a writer thread can do that work while the solver steps on. ``result`` may be called once
+    per pending frame; it raises what the assembly raises (a non-finite state: ``SimulationError``).
+    """
+
+    def __init__(self, index: int, time: float, step: int, particle_count: int, assemble):
+        self.index = index
+        self.time = time
+        self.step = step
+        self.particle_count = particle_count
+        self._assemble = assemble
+        self._frame = None
+
+    def result(self) -> Frame:
+        if self._frame is None:
+            assemble, self._assemble = self._assemble, None
+            if assemble is None:
+                raise RuntimeError(f"frame {self.index}: an earlier result() failed")
+            self._frame = assemble()
+        return self._frame

@@ -228,6 +228,9 @@ class SolverSettings:
     particle_shifting: float = field(
         default=0.0, metadata=_doc("particle-shifting coefficient (Lind et al. 2012), 0 = off; 0.01..0.1 for flows without a free surface")
     )
+    sort_every: int = field(
+        default=1, metadata=_doc("reorder the particles by hash-grid cell at the start of every n-th frame, for memory locality on the GPU; 0 = never")
+    )
     wcsph: WCSPHSettings = field(default_factory=WCSPHSettings, metadata=_doc("WCSPH settings"))
     pcisph: PCISPHSettings = field(default_factory=PCISPHSettings, metadata=_doc("PCISPH settings"))
 
@@ -235,6 +238,7 @@ class SolverSettings:
         _check(0 < self.cfl <= 1.0, "cfl", f"must be in (0, 1], got {self.cfl}")
         _check(self.max_dt > 0, "max_dt", "must be positive")
         _check(0 < self.min_dt <= self.max_dt, "min_dt", "must be positive and <= max_dt")
+        _check(self.sort_every >= 0, "sort_every", f"must be >= 0 (0: never sort), got {self.sort_every}")
         _check(0.0 <= self.particle_shifting <= 0.5, "particle_shifting", f"must be in [0, 0.5], got {self.particle_shifting}")
 
 

@@ -36,13 +36,15 @@ from .advection import (
 )
 from .density import compute_boundary_psi, compute_density
 from .forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY, compute_accelerations, pressure_accelerations
-from .frame import Frame
+from .frame import Frame, PendingFrame
 from .model import WALL_LAYERS, Model, expected_max_speed
 from .neighbors import BOUNDARY_SELF_NEIGHBORS_AT_2D, NeighborSearch, list_capacity
 from .pressure.pcisph import add_arrays, correct_pressure, pcisph_loop_continue, pcisph_loop_start, predict_positions
 from .pressure.wcsph import tait_params, tait_pressure
 from .scene import Scene
 from .emitter import ParticleSources, required_capacity
+from .reorder import ParticleReorder
+from .snapshot import SnapshotStaging, vector_magnitude
 from .state import State
 
 
@@ -61,7 +63,9 @@ def estimated_bytes(capacity: int, boundary: int, scene: Scene) -> int:
             if t.epsilon > 0 and getattr(t, name).k > 0:
                 per += 36 + (12 + 12 + 36 + 12 if name == "small" else 0) + (12 if name == "large" else 0)
     if scene.domain.open_faces or scene.domain.open_top:
-        per += 4 * 3 + 12 + 4
+        per += 2 * 4  # keep mask and slots of the outflow compaction
+    if scene.solver.sort_every > 0 or scene.domain.open_faces or scene.domain.open_top:
+        per += ParticleReorder.BYTES_PER_PARTICLE
     return capacity * per + boundary * (12 + 4 + 4 + list_capacity(sf, BOUNDARY_SELF_NEIGHBORS_AT_2D) * 4) + 64 * 2**20  # + hash grids, slack
 
 
@@ -228,7 +232,12 @@ class Simulation:
         from .turbulence.method import TurbulenceMethod
 
         self.turbulence = TurbulenceMethod(self)
-        self.sources.extra_vec3 = self.turbulence.per_particle_arrays
+        self.sort_every = solver.sort_every
+        self.reorder = None
+        if self.sort_every > 0 or self.sources.removes:
+            self.reorder = ParticleReorder(self.state, self.turbulence.per_particle_arrays, self.device)
+        self.sources.reorder = self.reorder
+        self.snapshot_staging = SnapshotStaging(self.device)
         visc = 0 if self.turbulence.replaces_viscosity else int(TERM_VISCOSITY)
         self.terms_full = int(TERM_PRESSURE) | visc | int(TERM_GRAVITY)
         self.terms_nonpressure = visc | int(TERM_GRAVITY)
@@ -693,6 +702,8 @@ class Simulation:
         t0 = time.perf_counter()
         target = (self.frame_index + 1) * self.scene.output.frame_dt
         self.state.frame_end.assign(np.array([target], dtype=np.float64))
+        if self.sort_every > 0 and self.frame_index % self.sort_every == 0:
+            self.sort_particles()
         self.turbulence.start_frame(self.frame_index)
         guard = 0
         emitting = bool(self.sources.sources)
@@ -720,6 +731,16 @@ class Simulation:
             self.sources.remove_outflow(margin=self.model.support)
         self.frame_index += 1
         self.stats.wall_seconds += time.perf_counter() - t0
+
+    def sort_particles(self) -> None:
+        """Reorder the particles by fluid hash-grid cell (solver/reorder.py); ``id`` keeps each particle's identity."""
+        n = self.state.count
+        if n <= 1:
+            return
+        if self.reorder is None:  # a scene with sorting off, sorted on request
+            self.reorder = self.sources.reorder = ParticleReorder(self.state, self.turbulence.per_particle_arrays, self.device)
+        self._build_grid()
+        self.reorder.sort_by_cell(self.fluid_nb.grid, n)
 
     def _check_health(self) -> None:
         flags = self.state.flags.numpy()
@@ -766,38 +787,48 @@ class Simulation:
 
     def frame(self) -> Frame:
         """The current state as host arrays (velocity at the frame time, u_t ~ u_{t-1/2} + dt/2 a_{t-1})."""
+        return self.snapshot().result()
+
+    def snapshot(self) -> PendingFrame:
+        """Start copying the current frame to the host and return at once (solver/snapshot.py).
+
+        The step may go on while the copies run; ``result()`` (on a writer thread, say) waits for them and
+        assembles the :class:`Frame` of :meth:`frame`.
+        """
         s, n = self.state, self.state.count
+        step = int(s.step_count.numpy()[0])  # scalars first: a host read after the copies would wait for them
+        dt = float(s.dt.numpy()[0])
+        t = self.time
         self._launch(extrapolate_velocity, n, [s.v_half, s.accel_prev, s.dt, s.u])
-        x = s.x.numpy()[:n].copy()
-        u = s.u.numpy()[:n].copy()
-        rho = s.rho.numpy()[:n].copy()
-        pressure = s.pressure.numpy()[:n].copy()
-        ids = s.ids.numpy()[:n].copy()
-        if not (np.isfinite(x).all() and np.isfinite(u).all()):
-            raise SimulationError(self._describe_failure(np.array([1, 0, -1, 0])))
-        point_data = {
-            "velocity": u,
-            "speed": np.linalg.norm(u, axis=1).astype(np.float32),
-            "density": rho,
-            "pressure": pressure,
-            "id": ids,
-        }
-        point_data.update(self.turbulence.point_fields(n))
-        wanted = self.scene.output.fields
-        if wanted:
-            point_data = {k: v for k, v in point_data.items() if k in wanted}
-        step = int(s.step_count.numpy()[0])
+        fields = {"x": s.x, "u": s.u, "rho": s.rho, "pressure": s.pressure, "ids": s.ids}
+        fields.update({f"vorticity_{name}": arr for name, arr in self.turbulence.output_arrays().items()})
+        wait = self.snapshot_staging.copy(fields, n)
         field_data = {
             "scene": self.scene.name,
             "solver": self.method,
             "spacing": self.model.spacing,
             "support_radius": self.model.support,
             "particle_mass": self.model.mass,
-            "dt": float(s.dt.numpy()[0]),
+            "dt": dt,
         }
         if self.sources.active:
             field_data.update({"emitted": self.sources.emitted, "removed": self.sources.removed, "capacity": s.capacity})
-        return Frame(index=self.frame_index, time=self.time, step=step, positions=x, point_data=point_data, field_data=field_data)
+        index, wanted = self.frame_index, self.scene.output.fields
+
+        def assemble() -> Frame:
+            host = wait()
+            x, u = host.pop("x"), host.pop("u")
+            if not (np.isfinite(x).all() and np.isfinite(u).all()):
+                raise SimulationError(self._describe_failure(np.array([1, 0, -1, 0])))
+            point_data = {"velocity": u, "speed": vector_magnitude(u), "density": host.pop("rho"), "pressure": host.pop("pressure"), "id": host.pop("ids")}
+            for name, w in host.items():  # the carried vorticity of each scale (Eq. 12), large / normal / small
+                point_data[name] = w
+                point_data[f"{name}_magnitude"] = vector_magnitude(w)
+            if wanted:
+                point_data = {k: v for k, v in point_data.items() if k in wanted}
+            return Frame(index=index, time=t, step=step, positions=x, point_data=point_data, field_data=field_data)
+
+        return PendingFrame(index, t, step, n, assemble)
 
     @property
     def writes_kernel_series(self) -> bool:

@@ -22,7 +22,7 @@ def test_bench_speed_writes_rows_that_add_up(tmp_path):
     for r in rows:
         assert abs(r["fluid_particles"] - 3000) <= 300 and r["steps"] >= 2
         assert abs(r["particle_steps_per_second"] - r["steps"] * r["fluid_particles"] / r["wall_seconds"]) < 1e-6 * r["particle_steps_per_second"]
-        assert r["bytes_per_particle"] > 0 and r["frame_snapshot_ms"] > 0
+        assert r["bytes_per_particle"] > 0 and r["frame_sync_ms"] > 0 and r["snapshot_call_ms"] > 0 and r["snapshot_stall_ms"] >= 0
     conventional, method = rows
     assert not any("vorticity" in k for k in conventional["pass_ms_per_step"])
     assert {"vorticity small (SSV)", "vorticity normal (SPH curl)", "vorticity large (instant kernels)"} <= set(method["pass_ms_per_step"])

@@ -56,11 +56,13 @@ def test_stream_emits_removes_and_keeps_the_count_bounded(variant):
         assert sim.sources.emitted == emitted_by(em, scene.particles.spacing, f.time - 1e-9) or sim.sources.emitted == emitted_by(em, scene.particles.spacing, f.time)
         ids = f.point_data["id"]
         assert len(np.unique(ids)) == len(ids)
-        # an id, once given, stays with its particle: positions move continuously
+        # an id, once given, stays with its particle: positions move continuously (at most 0.2 m per frame;
+        # the particles are re-sorted by cell every frame, so the sampled subset changes)
         for i, x in zip(ids[::37], f.positions[::37]):
             if i in ids_seen:
-                assert np.linalg.norm(x - ids_seen[i]) < 0.2
-            ids_seen[i] = x
+                seen_at, seen_x = ids_seen[i]
+                assert np.linalg.norm(x - seen_x) < 0.2 * (f.index - seen_at)
+            ids_seen[i] = (f.index, x)
         assert np.isfinite(f.positions).all()
     assert sim.sources.removed > 0  # water reached the outflow face
     assert max(counts) < sim.state.capacity

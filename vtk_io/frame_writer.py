@@ -350,7 +350,7 @@ class _SeriesWorker:
         self.error: FrameWriteError | None = None
         self.error_reported = False
         self.frames_written = 0
-        self.jobs: queue.Queue[_Job | None] = queue.Queue(maxsize=queue_depth)
+        self.jobs: queue.Queue[Any] = queue.Queue(maxsize=queue_depth)  # _Job, a pending frame, or None (stop)
         self.vertex_cells: _VertexCells | None = None
         self.stopped = False
         self.thread = threading.Thread(
@@ -367,6 +367,8 @@ class _SeriesWorker:
                     return
                 if self.error is None:
                     try:
+                        if not isinstance(job, _Job):  # a pending frame: its arrays arrive here, off the caller's thread
+                            job = _validate_frame(job.result())
                         self.write_job(job)
                     except FrameWriteError as exc:
                         self.error = exc
@@ -558,6 +560,11 @@ class FrameWriter:
     def write(self, frame: FrameLike) -> None:
         """Queue ``frame`` for writing; block only while the queue is full.
 
+        ``frame`` is a :class:`FrameLike`, or a pending frame: an object whose ``result()`` returns one
+        (``solver.frame.PendingFrame``, whose arrays are still being copied from the GPU). A pending frame is
+        resolved and validated on the writer thread, and whatever its ``result()`` raises becomes the
+        writer's :class:`FrameWriteError` (with that exception as its ``__cause__``).
+
         Raises
         ------
         FrameWriteError
@@ -570,7 +577,10 @@ class FrameWriter:
         if self._closed:
             raise RuntimeError("FrameWriter.write() called after close()")
         self._worker.raise_pending(again=True)
-        self._worker.jobs.put(_validate_frame(frame))
+        if callable(getattr(frame, "result", None)):
+            self._worker.jobs.put(frame)  # resolved and validated on the writer thread
+        else:
+            self._worker.jobs.put(_validate_frame(frame))
 
     def flush(self) -> None:
         """Block until every queued frame is written; raise a pending error."""

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 from typing import Callable
 
-import numpy as np
 import warp as wp
 
 from ..forces import compute_accelerations
@@ -174,11 +173,6 @@ class TurbulenceMethod:
             s = self.sim.state
             self.kernels.regenerate(s.x, s.count, seed=frame_index)
 
-    def point_fields(self, n: int) -> dict[str, np.ndarray]:
-        out = {}
-        for name in SCALES:
-            if name in self.scales:
-                w = self.scales[name].carried.numpy()[:n].copy()
-                out[f"vorticity_{name}"] = w
-                out[f"vorticity_{name}_magnitude"] = np.linalg.norm(w, axis=1).astype(np.float32)
-        return out
+    def output_arrays(self) -> dict:
+        """The carried vorticity of each enabled scale by scale name, in the order large, normal, small (device arrays)."""
+        return {name: self.scales[name].carried for name in SCALES if name in self.scales}

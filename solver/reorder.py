@@ -1,0 +1,113 @@
+"""Permuting the particle arrays: cell sorting for memory locality, and compaction after outflow.
+
+Every per-particle array that lives from one step to the next (the state of
+:class:`solver.state.State` and the carried vorticity of each scale) is
+gathered through one index array, ``dst[k] = src[order[k]]`` for k < count.
+Two orders use it:
+
+* **cell order** (:meth:`ParticleReorder.sort_by_cell`): the fluid hash grid's
+  spatially sorted order (``wp.hash_grid_point_id``), so that particles that
+  share a grid cell are adjacent in memory. Neighbour gathers of a warp of
+  threads then read a few contiguous runs instead of scattered sectors
+  (docs/performance.md, finding 5).
+* **kept order** (:meth:`ParticleReorder.compact`): the particles an outflow
+  face did not remove, in their old order (emitter.py decides which).
+
+Arrays rebuilt every step (neighbour lists, PCISPH predictions, the SSV
+filter's u_bar and tau, ...) are not permuted: the step that follows a
+permutation recomputes them.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import warp as wp
+
+
+@wp.kernel
+def cell_order(grid: wp.uint64, order: wp.array(dtype=wp.int32)):
+    """order[k] = the particle at position k of the grid's cell-sorted order."""
+    k = wp.tid()
+    order[k] = wp.hash_grid_point_id(grid, k)
+
+
+@wp.kernel
+def kept_order(keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32), order: wp.array(dtype=wp.int32)):
+    """order[slot[i]] = i for every kept particle i (slot: the exclusive prefix sum of keep)."""
+    i = wp.tid()
+    if keep[i] != 0:
+        order[slot[i]] = i
+
+
+@wp.kernel
+def gather_vec3(src: wp.array(dtype=wp.vec3), order: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.vec3)):
+    k = wp.tid()
+    dst[k] = src[order[k]]
+
+
+@wp.kernel
+def gather_float(src: wp.array(dtype=float), order: wp.array(dtype=wp.int32), dst: wp.array(dtype=float)):
+    k = wp.tid()
+    dst[k] = src[order[k]]
+
+
+@wp.kernel
+def gather_int(src: wp.array(dtype=wp.int32), order: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32)):
+    k = wp.tid()
+    dst[k] = src[order[k]]
+
+
+class ParticleReorder:
+    """Gathers every carried per-particle array through one order (scratch allocated once, 24 B/particle).
+
+    Parameters
+    ----------
+    state : solver.state.State
+        The particle state; its vec3, float and int arrays are permuted.
+    extra_vec3 : callable
+        Returns further vec3 per-particle arrays to permute (the turbulence method's carried vorticity).
+    """
+
+    BYTES_PER_PARTICLE = 12 + 4 + 4 + 4
+
+    def __init__(self, state, extra_vec3: Callable[[], list], device):
+        self.state = state
+        self.extra_vec3 = extra_vec3
+        self.device = device
+        cap = max(state.capacity, 1)
+        self.order = wp.zeros(cap, dtype=wp.int32, device=device)
+        self.scratch3 = wp.zeros(cap, dtype=wp.vec3, device=device)
+        self.scratch1 = wp.zeros(cap, dtype=float, device=device)
+        self.scratchi = wp.zeros(cap, dtype=wp.int32, device=device)
+        self.sorts = 0
+
+    def arrays(self) -> tuple[list, list, list]:
+        """(vec3, float, int32) arrays that carry particle state from one step to the next."""
+        s = self.state
+        vec3 = [s.x, s.v_half, s.v_half_prev, s.u, s.accel, s.accel_prev, *self.extra_vec3()]
+        return vec3, [s.rho, s.pressure], [s.ids]
+
+    def apply(self, count: int) -> None:
+        """Permute the first ``count`` entries of every carried array by ``self.order``."""
+        if count <= 0:
+            return
+        vec3, floats, ints = self.arrays()
+        for arrays, kernel, scratch in ((vec3, gather_vec3, self.scratch3), (floats, gather_float, self.scratch1), (ints, gather_int, self.scratchi)):
+            for arr in arrays:
+                wp.launch(kernel, dim=count, inputs=[arr, self.order, scratch], device=self.device)
+                wp.copy(arr, scratch, count=count)
+
+    def sort_by_cell(self, grid: wp.HashGrid, count: int) -> None:
+        """Reorder the particles into ``grid``'s cell order; ``grid`` must be built over the current positions
+        of exactly ``count`` particles (and is stale afterwards: the next step rebuilds it)."""
+        if count <= 1:
+            return
+        wp.launch(cell_order, dim=count, inputs=[grid.id, self.order], device=self.device)
+        self.apply(count)
+        self.sorts += 1
+
+    def compact(self, keep: wp.array, slot: wp.array, count: int, kept: int) -> None:
+        """Keep the particles with keep[i] != 0 (slot = exclusive prefix sum of keep), in their order."""
+        wp.launch(kept_order, dim=count, inputs=[keep, slot, self.order], device=self.device)
+        self.apply(kept)
