@@ -97,6 +97,23 @@ s3)  # session 3, one call: CUDA tests of the new paths, the speed sweep 24k..4M
   done
   timeout 60 python -m pipelines.cli bench speed --device cuda --sizes 24k --loops graph,host --min-seconds 0.5 \
     --json "$OUT/speed_24k_graph_host.json" --markdown "$OUT/speed_24k_graph_host.md" 2>&1 | grep -v '^Module' | tail -8 ;;
+s3b)  # session 3, one call, most needed first (each part leaves its files in $OUT at once): CUDA tests of the new
+  # paths; Table 1's dam break pair (paper's count, `turbsph run`, host loop); the 10x dam break pair with cell sorting
+  # and the method without it (sorting before/after, same card, same call); the sweep 24k..4M; the step graph at 24k
+  TURBSPH_TEST_DEVICE=cuda timeout 45 python -m pytest -q -x -p no:cacheprovider tests/test_reorder_snapshot.py \
+    > "$OUT/cuda_tests.log" 2>&1; echo "cuda tests rc=$?"; tail -2 "$OUT/cuda_tests.log"
+  run dam_break_method 60 sample_scenes/dam_break.toml
+  run dam_break_conventional 45 sample_scenes/dam_break.toml $OFF
+  for n in dam_break_method dam_break_conventional; do tail -1 "$R/$n/timings.csv" 2>/dev/null; done
+  (cd "$R" && { pick dam_break_method 50 100 150; pick dam_break_conventional 50 100 150; ls *.log; } | tar -czf "$OUT/dam_break.tgz" -T -)
+  J=$OUT/table1_10x.jsonl
+  b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional_sort1
+  b 80 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method_sort1
+  b 80 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --set solver.sort_every=0 --label dam240k_method_sort0
+  timeout 200 python -m pipelines.cli bench speed --device cuda --sizes 24k,250k,1M,4M --loops host --profile --min-seconds 0.8 \
+    --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -30
+  timeout 45 python -m pipelines.cli bench speed --device cuda --sizes 24k --loops graph,host --min-seconds 0.5 \
+    --json "$OUT/speed_24k_graph_host.json" --markdown "$OUT/speed_24k_graph_host.md" 2>&1 | grep -v '^Module' | tail -6 ;;
 sweep|rest)
   timeout 330 python -m pipelines.cli bench speed --device cuda --sizes "${SIZES:-24k,250k,1M,4M}" --loops "${LOOPS:-graph,host}" --profile --min-seconds 1.5 \
     --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -45
