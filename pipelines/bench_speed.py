@@ -199,50 +199,43 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
     return row
 
 
-def snapshot_costs(sim, steps: int = 5, repeats: int = 3) -> dict:
-    """What writing a frame costs the stepping thread (synchronised timings, best or median of ``repeats``).
+def snapshot_costs(sim, repeats: int = 3) -> dict:
+    """What writing a frame costs the stepping thread and the device (synchronised timings, median of ``repeats``).
 
-    ``frame_sync_ms``: :meth:`Simulation.frame` (copy and assemble, all on the stepping thread);
+    ``frame_sync_ms``: :meth:`Simulation.frame` (copy and assemble, all on the stepping thread: the old way);
     ``snapshot_call_ms``: :meth:`Simulation.snapshot` returning (what the run loop pays now);
-    ``snapshot_stall_ms``: how much longer ``steps`` steps take right after a snapshot than without one
-    (the copies share the device's stream with the steps); ``snapshot_assembly_ms``: ``result()``, which
-    the writer thread does while the solver steps.
+    ``snapshot_stall_ms``: on CUDA, the stream time between timing events around the snapshot (the u_t
+    extrapolation and the copies, which the next steps wait behind); on the CPU, the call itself (the copies
+    are synchronous); ``snapshot_assembly_ms``: ``result()``, which the writer thread does while the solver steps.
     """
     import numpy as np
     import warp as wp
 
-    def run_steps() -> float:
-        wp.synchronize_device(sim.device)
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            sim.step()
-        wp.synchronize_device(sim.device)
-        return time.perf_counter() - t0
-
-    sync = []
+    dev = sim.device
+    ms = lambda v: 1e3 * float(np.median(v))  # noqa: E731
+    sync, call, stall, assembly = [], [], [], []
     for _ in range(repeats):
-        wp.synchronize_device(sim.device)
+        wp.synchronize_device(dev)
         t0 = time.perf_counter()
         sim.frame()
         sync.append(time.perf_counter() - t0)
-    base = min(run_steps() for _ in range(repeats))
-    call, stall, assembly = [], [], []
     for _ in range(repeats):
-        wp.synchronize_device(sim.device)
+        wp.synchronize_device(dev)
+        if dev.is_cuda:
+            start, end = wp.Event(dev, enable_timing=True), wp.Event(dev, enable_timing=True)
+            wp.record_event(start)
         t0 = time.perf_counter()
         pending = sim.snapshot()
+        call.append(time.perf_counter() - t0)
+        if dev.is_cuda:
+            wp.record_event(end)
+            stall.append(1e-3 * wp.get_event_elapsed_time(start, end))
+        else:
+            stall.append(call[-1])
         t1 = time.perf_counter()
-        for _ in range(steps):
-            sim.step()
-        wp.synchronize_device(sim.device)
-        t2 = time.perf_counter()
         pending.result()
-        assembly.append(time.perf_counter() - t2)
-        call.append(t1 - t0)
-        stall.append(t2 - t0 - base)
-    ms = lambda v: 1e3 * float(np.median(v))  # noqa: E731
-    return {"frame_sync_ms": 1e3 * min(sync), "snapshot_call_ms": ms(call), "snapshot_stall_ms": max(ms(stall), 0.0),
-            "snapshot_assembly_ms": ms(assembly), "snapshot_steps": steps}
+        assembly.append(time.perf_counter() - t1)
+    return {"frame_sync_ms": ms(sync), "snapshot_call_ms": ms(call), "snapshot_stall_ms": ms(stall), "snapshot_assembly_ms": ms(assembly)}
 
 
 def sweep_markdown(rows) -> str:
