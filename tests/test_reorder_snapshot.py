@@ -81,13 +81,21 @@ def test_the_writer_assembles_pending_frames_and_reports_a_failed_one(tmp_path):
     def failing():
         raise ValueError("state not finite")
 
+    resolved = []
+
+    def after_the_failure():
+        resolved.append(3)  # still resolved (a snapshot's staging slot is freed), never written
+        return _frame(3)
+
     with pytest.raises(FrameWriteError, match="frame 2.*state not finite") as err:
         with FrameWriter(tmp_path) as writer:
             writer.write(_frame(0))
             writer.write(PendingFrame(1, 0.1, 1, 5, lambda: _frame(1)))
             writer.write(PendingFrame(2, 0.2, 2, 5, failing))
+            writer._worker.jobs.join()
+            writer._worker.jobs.put(PendingFrame(3, 0.3, 3, 5, after_the_failure))  # as if queued before the error showed
             writer.flush()
-    assert isinstance(err.value.__cause__, ValueError)
+    assert isinstance(err.value.__cause__, ValueError) and resolved == [3]
     assert [e.file for e in writer.entries] == ["particles_000000.vtu", "particles_000001.vtu"]
     back = grid_arrays(read_vtu(tmp_path / "particles_000001.vtu"))
     assert np.array_equal(back["points"], _frame(1).positions)

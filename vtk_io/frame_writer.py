@@ -378,6 +378,13 @@ class _SeriesWorker:
                             frame_index=job.index, errno_code=_errno_of(exc),
                         )
                         self.error.__cause__ = exc
+                elif not isinstance(job, _Job):
+                    # nothing more is written, but a pending frame is still resolved: it may hold a
+                    # staging buffer that its producer waits to reuse
+                    try:
+                        job.result()
+                    except BaseException:  # noqa: BLE001 - already failing; the first error is the one reported
+                        pass
             finally:
                 self.jobs.task_done()
 
