@@ -223,12 +223,12 @@ def snapshot_costs(sim, repeats: int = 3) -> dict:
         wp.synchronize_device(dev)
         if dev.is_cuda:
             start, end = wp.Event(dev, enable_timing=True), wp.Event(dev, enable_timing=True)
-            wp.record_event(start)
+            dev.stream.record_event(start)
         t0 = time.perf_counter()
         pending = sim.snapshot()
         call.append(time.perf_counter() - t0)
         if dev.is_cuda:
-            wp.record_event(end)
+            dev.stream.record_event(end)
             stall.append(1e-3 * wp.get_event_elapsed_time(start, end))
         else:
             stall.append(call[-1])

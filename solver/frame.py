@@ -6,6 +6,7 @@ only thing that crosses between them: host numpy arrays plus a few scalars.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,13 +56,15 @@ class PendingFrame:
     per pending frame; it raises what the assembly raises (a non-finite state: ``SimulationError``).
     """
 
-    def __init__(self, index: int, time: float, step: int, particle_count: int, assemble):
+    def __init__(self, index: int, time: float, step: int, particle_count: int, assemble, on_drop=None):
         self.index = index
         self.time = time
         self.step = step
         self.particle_count = particle_count
         self._assemble = assemble
         self._frame = None
+        if on_drop is not None:  # dropped without result(): give back what the copies hold (a pinned slot)
+            weakref.finalize(self, on_drop).atexit = False
 
     def result(self) -> Frame:
         if self._frame is None:

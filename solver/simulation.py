@@ -802,7 +802,7 @@ class Simulation:
         self._launch(extrapolate_velocity, n, [s.v_half, s.accel_prev, s.dt, s.u])
         fields = {"x": s.x, "u": s.u, "rho": s.rho, "pressure": s.pressure, "ids": s.ids}
         fields.update({f"vorticity_{name}": arr for name, arr in self.turbulence.output_arrays().items()})
-        wait = self.snapshot_staging.copy(fields, n)
+        claim = self.snapshot_staging.copy(fields, n)
         field_data = {
             "scene": self.scene.name,
             "solver": self.method,
@@ -816,7 +816,7 @@ class Simulation:
         index, wanted = self.frame_index, self.scene.output.fields
 
         def assemble() -> Frame:
-            host = wait()
+            host = dict(claim.wait())
             x, u = host.pop("x"), host.pop("u")
             if not (np.isfinite(x).all() and np.isfinite(u).all()):
                 raise SimulationError(self._describe_failure(np.array([1, 0, -1, 0])))
@@ -828,7 +828,7 @@ class Simulation:
                 point_data = {k: v for k, v in point_data.items() if k in wanted}
             return Frame(index=index, time=t, step=step, positions=x, point_data=point_data, field_data=field_data)
 
-        return PendingFrame(index, t, step, n, assemble)
+        return PendingFrame(index, t, step, n, assemble, on_drop=claim.release)
 
     @property
     def writes_kernel_series(self) -> bool:

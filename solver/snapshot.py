@@ -44,29 +44,16 @@ class SnapshotStaging:
         self._cond = threading.Condition()
         self._names: tuple = ()
 
-    def copy(self, arrays: dict, count: int):
-        """Start copying the first ``count`` entries of each device array; returns ``wait()`` -> dict of host arrays.
-
-        ``wait`` blocks until the data are on the host and returns fresh numpy arrays (owned by the caller);
-        call it exactly once.
-        """
+    def copy(self, arrays: dict, count: int) -> "SnapshotClaim":
+        """Start copying the first ``count`` entries of each device array into a free slot (blocks while none is)."""
         if not self.device.is_cuda:
-            host = {name: a.numpy()[:count].copy() for name, a in arrays.items()}
-            return lambda: host
+            return SnapshotClaim({name: a.numpy()[:count].copy() for name, a in arrays.items()})
         slot = self._acquire(arrays)
         for name, a in arrays.items():
             if count:
                 wp.copy(slot.arrays[name], a, count=count)
-        wp.record_event(slot.event)
-
-        def wait():
-            try:
-                wp.synchronize_event(slot.event)
-                return {name: slot.arrays[name].numpy()[:count].copy() for name in arrays}
-            finally:
-                self._release(slot)
-
-        return wait
+        self.device.stream.record_event(slot.event)  # on the stream that runs the copies and the steps
+        return SnapshotClaim(None, staging=self, slot=slot, names=tuple(arrays), count=count)
 
     def _acquire(self, arrays: dict) -> _Slot:
         names = tuple((name, a.shape[0], a.dtype) for name, a in arrays.items())
@@ -89,6 +76,39 @@ class SnapshotStaging:
 
     def pinned_bytes(self) -> int:
         return sum(a.size * wp.types.type_size_in_bytes(a.dtype) for s in self._slots for a in s.arrays.values())
+
+
+class SnapshotClaim:
+    """One snapshot's hold on a staging slot: :meth:`wait` returns the host arrays and frees the slot;
+    :meth:`release` frees it unread (a snapshot dropped unresolved). Either may be called more than once."""
+
+    def __init__(self, host, *, staging=None, slot=None, names=(), count=0):
+        self._host = host
+        self._staging, self._slot, self._names, self._count = staging, slot, names, count
+        self._lock = threading.Lock()
+
+    def wait(self) -> dict:
+        with self._lock:
+            if self._host is None:
+                if self._slot is None:
+                    raise RuntimeError("the snapshot was released before it was read")
+                try:
+                    wp.synchronize_event(self._slot.event)
+                    self._host = {name: self._slot.arrays[name].numpy()[: self._count].copy() for name in self._names}
+                finally:
+                    self._give_back()
+            return self._host
+
+    def release(self) -> None:
+        with self._lock:
+            self._give_back()
+
+    def _give_back(self) -> None:
+        if self._slot is not None:
+            slot, self._slot = self._slot, None
+            if self._host is None:
+                wp.synchronize_event(slot.event)  # the copies must land before the buffers are reused
+            self._staging._release(slot)
 
 
 def vector_magnitude(v: np.ndarray) -> np.ndarray:

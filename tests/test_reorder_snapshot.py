@@ -99,3 +99,13 @@ def test_the_writer_assembles_pending_frames_and_reports_a_failed_one(tmp_path):
     assert [e.file for e in writer.entries] == ["particles_000000.vtu", "particles_000001.vtu"]
     back = grid_arrays(read_vtu(tmp_path / "particles_000001.vtu"))
     assert np.array_equal(back["points"], _frame(1).positions)
+
+
+def test_a_dropped_snapshot_gives_its_staging_back():
+    import gc
+
+    sim = Simulation(load_scene(SCENES / "quick.toml", ["output.frames=1"]), device=DEVICE)
+    for _ in range(sim.snapshot_staging.slot_count + 2):
+        sim.snapshot()  # never resolved: each is dropped at once (on CUDA it held a pinned slot)
+        gc.collect()
+    assert sim.frame().particle_count == sim.particle_count  # a further snapshot still finds a free slot
