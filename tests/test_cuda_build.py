@@ -17,11 +17,22 @@ MODULES = [
     "solver.pressure.wcsph",
     "solver.pressure.pcisph",
     "solver.emitter",
+    "solver.reorder",
     "solver.turbulence.hermite",
     "solver.turbulence.vorticity",
     "solver.turbulence.instant_kernels",
     "solver.turbulence.poisson_disk",
 ]
+
+
+def test_every_module_with_kernels_is_listed():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    with_kernels = {
+        ".".join(p.relative_to(root).with_suffix("").parts) for p in (root / "solver").rglob("*.py") if "@wp.kernel" in p.read_text()
+    }
+    assert with_kernels == set(MODULES)
 
 
 @pytest.mark.parametrize("name", MODULES)
