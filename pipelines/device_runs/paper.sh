@@ -5,8 +5,7 @@
 #   bash pipelines/device_runs/paper.sh sweep    # `turbsph bench speed` 24k..4M, graph and host loop, per-pass profile; largest scene
 #   bash pipelines/device_runs/paper.sh long     # 100,000-step long runs (dam break, stream; method and conventional)
 #   SIZES=24k,1M,4M LONG_WALL=240 bash pipelines/device_runs/paper.sh rest   # sweep, then long runs, in one call
-#   bash pipelines/device_runs/paper.sh s3       # CUDA tests, sweep 24k..4M, sorting before/after (10x dam, method), graph 24k
-#   bash pipelines/device_runs/paper.sh s3a      # CUDA tests, Table 1 dam break pair, cell sorting before/after at 10x, step graph 24k
+#   bash pipelines/device_runs/paper.sh s3b      # CUDA tests, Table 1 dam pair, 10x dam pair + sorting before/after, sweep, graph
 #   LONG_TWO=1 LONG_WALL=540 ... long            # only the method's dam break and stream
 # Needs warp (.gpu/warp_device.sh) and the minimal VTK (.gpu/vtk_min.tar.xz: vtkCommonCore/DataModel/IOXML of the
 # vtk 9.7.2 cp312 wheel, the modules the frame writer imports). Results land in $OUT (8 files at most).
@@ -70,33 +69,6 @@ verify)  # the graph driver on CUDA, the dam break's Table 1 row, a short sweep,
   J=$OUT/table1_10x.jsonl
   b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional
   b 70 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method ;;
-s3a)  # session 3: CUDA tests, Table 1 (paper's dam break counts) with the current code, cell sorting before/after
-  # (whole 10x dam break runs, sort_every=0 vs 1, same card, same call), the step graph at 24k against the host loop
-  TURBSPH_TEST_DEVICE=cuda timeout 100 python -m pytest -q -x -p no:cacheprovider tests/test_graph.py tests/test_turbulence.py \
-    tests/test_reorder_snapshot.py > "$R/cuda_tests.log" 2>&1; echo "cuda tests rc=$?"; tail -3 "$R/cuda_tests.log"; cp "$R/cuda_tests.log" "$OUT/"
-  run dam_break_method 70 sample_scenes/dam_break.toml
-  run dam_break_conventional 50 sample_scenes/dam_break.toml $OFF
-  for n in dam_break_method dam_break_conventional; do tail -2 "$R/$n/timings.csv" 2>/dev/null; done
-  (cd "$R" && { pick dam_break_method 50 100 150; pick dam_break_conventional 50 100 150; ls *.log; } | tar -czf "$OUT/dam_break.tgz" -T -)
-  J=$OUT/table1_10x.jsonl
-  for so in 1 0; do
-    b 60 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --set solver.sort_every=$so --label dam240k_conventional_sort$so
-    b 90 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --set solver.sort_every=$so --label dam240k_method_sort$so
-  done
-  timeout 100 python -m pipelines.cli bench speed --device cuda --sizes 24k --loops graph,host --profile --min-seconds 1 \
-    --json "$OUT/speed_24k_graph_host.json" --markdown "$OUT/speed_24k_graph_host.md" 2>&1 | grep -v '^Module' | tail -16 ;;
-s3)  # session 3, one call: CUDA tests of the new paths, the speed sweep 24k..4M (host loop, per pass, frame snapshot
-  # costs), cell sorting before/after on whole 10x dam break runs (same card, same call), the step graph at 24k
-  TURBSPH_TEST_DEVICE=cuda timeout 60 python -m pytest -q -x -p no:cacheprovider tests/test_reorder_snapshot.py tests/test_graph.py \
-    > "$R/cuda_tests.log" 2>&1; echo "cuda tests rc=$?"; tail -3 "$R/cuda_tests.log"; cp "$R/cuda_tests.log" "$OUT/"
-  timeout 240 python -m pipelines.cli bench speed --device cuda --sizes 24k,250k,1M,4M --loops host --profile --min-seconds 1 \
-    --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -40
-  J=$OUT/sort_10x.jsonl
-  for so in 1 0; do
-    b 60 sample_scenes/dam_break.toml --frames 80 --warmup 1 --set particles.spacing=0.00928 --set solver.sort_every=$so --label dam240k_method_sort$so
-  done
-  timeout 60 python -m pipelines.cli bench speed --device cuda --sizes 24k --loops graph,host --min-seconds 0.5 \
-    --json "$OUT/speed_24k_graph_host.json" --markdown "$OUT/speed_24k_graph_host.md" 2>&1 | grep -v '^Module' | tail -8 ;;
 s3b)  # session 3, one call, most needed first (each part leaves its files in $OUT at once): CUDA tests of the new
   # paths; Table 1's dam break pair (paper's count, `turbsph run`, host loop); the 10x dam break pair with cell sorting
   # and the method without it (sorting before/after, same card, same call); the sweep 24k..4M; the step graph at 24k
