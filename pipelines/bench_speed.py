@@ -204,9 +204,9 @@ def snapshot_costs(sim, repeats: int = 3) -> dict:
 
     ``frame_sync_ms``: :meth:`Simulation.frame` (copy and assemble, all on the stepping thread: the old way);
     ``snapshot_call_ms``: :meth:`Simulation.snapshot` returning (what the run loop pays now);
-    ``snapshot_stall_ms``: on CUDA, the stream time between timing events around the snapshot (the u_t
-    extrapolation and the copies, which the next steps wait behind); on the CPU, the call itself (the copies
-    are synchronous); ``snapshot_assembly_ms``: ``result()``, which the writer thread does while the solver steps.
+    ``snapshot_stall_ms``: on CUDA, the stream time of the copies (timing events recorded around them
+    inside the snapshot), which the next steps wait behind; on the CPU, the call itself (the copies are
+    synchronous); ``snapshot_assembly_ms``: ``result()``, which the writer thread does while the solver steps.
     """
     import numpy as np
     import warp as wp
@@ -221,17 +221,11 @@ def snapshot_costs(sim, repeats: int = 3) -> dict:
         sync.append(time.perf_counter() - t0)
     for _ in range(repeats):
         wp.synchronize_device(dev)
-        if dev.is_cuda:
-            start, end = wp.Event(dev, enable_timing=True), wp.Event(dev, enable_timing=True)
-            dev.stream.record_event(start)
+        timing = (wp.Event(dev, enable_timing=True), wp.Event(dev, enable_timing=True)) if dev.is_cuda else None
         t0 = time.perf_counter()
-        pending = sim.snapshot()
+        pending = sim.snapshot(timing=timing)
         call.append(time.perf_counter() - t0)
-        if dev.is_cuda:
-            dev.stream.record_event(end)
-            stall.append(1e-3 * wp.get_event_elapsed_time(start, end))
-        else:
-            stall.append(call[-1])
+        stall.append(1e-3 * wp.get_event_elapsed_time(*timing) if timing else call[-1])
         t1 = time.perf_counter()
         pending.result()
         assembly.append(time.perf_counter() - t1)

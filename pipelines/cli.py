@@ -402,7 +402,7 @@ def cmd_run(args) -> int:
             for _ in range(frames - first):
                 sim.advance_frame()
                 stats = sim.reset_stats()
-                frame = sim.snapshot()  # copies run on while the next frame steps; the writer thread assembles it
+                frame = sim.snapshot()  # copies enqueued; the writer thread waits for them and assembles the frame
                 writer.write(frame)
                 if kernel_writer is not None:
                     kernel_writer.write(sim.kernel_frame())
@@ -418,6 +418,9 @@ def cmd_run(args) -> int:
         _close_quietly(writer)
         _close_quietly(kernel_writer)
         progress.end_line()
+        failed = writer.error  # a frame handed over before the detector fired may itself have failed to write
+        if failed is not None and failed.frame_index is not None:
+            last_good = min(last_good, failed.frame_index - 1)
         kept = f"frames 0..{last_good} are kept in {out}" if last_good >= 0 else f"no frame was written to {out}"
         print(f"turbsph: error: {_one_line(err)}; {kept}", file=sys.stderr)
         code = EXIT_UNSTABLE

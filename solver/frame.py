@@ -6,6 +6,7 @@ only thing that crosses between them: host numpy arrays plus a few scalars.
 
 from __future__ import annotations
 
+import threading
 import weakref
 from dataclasses import dataclass, field
 
@@ -52,8 +53,9 @@ class PendingFrame:
 
     The scalars (``index``, ``time``, ``step``, ``particle_count``) are known at once; :meth:`result`
     waits for the copies and assembles the :class:`Frame` (derived fields such as ``speed`` are computed
-    there), so a writer thread can do that work while the solver steps on. ``result`` may be called once
-    per pending frame; it raises what the assembly raises (a non-finite state: ``SimulationError``).
+    there), so a writer thread can do that work while the solver steps on. ``result`` assembles once, from
+    any thread; every call returns that frame or raises what the assembly raised (a non-finite state:
+    ``SimulationError``).
     """
 
     def __init__(self, index: int, time: float, step: int, particle_count: int, assemble, on_drop=None):
@@ -63,13 +65,19 @@ class PendingFrame:
         self.particle_count = particle_count
         self._assemble = assemble
         self._frame = None
+        self._error = None
+        self._lock = threading.Lock()
         if on_drop is not None:  # dropped without result(): give back what the copies hold (a pinned slot)
             weakref.finalize(self, on_drop).atexit = False
 
     def result(self) -> Frame:
-        if self._frame is None:
-            assemble, self._assemble = self._assemble, None
-            if assemble is None:
-                raise RuntimeError(f"frame {self.index}: an earlier result() failed")
-            self._frame = assemble()
-        return self._frame
+        with self._lock:
+            if self._frame is None and self._error is None:
+                assemble, self._assemble = self._assemble, None
+                try:
+                    self._frame = assemble()
+                except BaseException as exc:
+                    self._error = exc
+            if self._error is not None:
+                raise self._error
+            return self._frame

@@ -111,3 +111,6 @@ class ParticleReorder:
         """Keep the particles with keep[i] != 0 (slot = exclusive prefix sum of keep), in their order."""
         wp.launch(kept_order, dim=count, inputs=[keep, slot, self.order], device=self.device)
         self.apply(kept)
+        if kept < count:  # the freed slots: emission rewrites the state there, but not the carried vorticity
+            for arr in self.extra_vec3():
+                arr[kept:count].zero_()

@@ -774,7 +774,6 @@ class Simulation:
         if 0 <= bad < self.state.count:
             xb = x[bad]
             where = f" (particle {int(self.state.ids.numpy()[bad])} at ({xb[0]:.4g}, {xb[1]:.4g}, {xb[2]:.4g}) m)"
-        when = f"at step {step}, t = {t:.5g} s"
         if flags[FLAG_NONFINITE]:
             what = f"{int(flags[FLAG_NONFINITE])} particles got non-finite positions or velocities{where}"
         elif flags[FLAG_OUTSIDE]:
@@ -783,17 +782,33 @@ class Simulation:
             what = f"the time step fell below solver.min_dt = {self.scene.solver.min_dt:g} s (speeds or accelerations exploded; largest acceleration{where})"
         else:
             what = "particles clumped beyond the neighbour-list capacity"
-        return f"simulation unstable: {what} {when}; try a smaller solver.cfl (now {self.scene.solver.cfl:g}) or a smaller time step"
+        return self._unstable_message(what, step, t)
+
+    def _unstable_message(self, what: str, step: int, t: float) -> str:
+        return f"simulation unstable: {what} at step {step}, t = {t:.5g} s; try a smaller solver.cfl (now {self.scene.solver.cfl:g}) or a smaller time step"
+
+    def _nonfinite_frame_message(self, x: np.ndarray, u: np.ndarray, ids: np.ndarray, step: int, t: float) -> str:
+        """The detector's message for a frame whose own copy is not finite (built from that copy alone: it may
+        run on the writer thread while the solver steps on)."""
+        bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(u).all(axis=1))
+        k = int(np.argmax(bad))
+        where = ""
+        if np.isfinite(x[k]).all():
+            where = f" (particle {int(ids[k])} at ({x[k][0]:.4g}, {x[k][1]:.4g}, {x[k][2]:.4g}) m)"
+        else:
+            where = f" (particle {int(ids[k])})"
+        return self._unstable_message(f"{int(bad.sum())} particles got non-finite positions or velocities{where}", step, t)
 
     def frame(self) -> Frame:
         """The current state as host arrays (velocity at the frame time, u_t ~ u_{t-1/2} + dt/2 a_{t-1})."""
         return self.snapshot().result()
 
-    def snapshot(self) -> PendingFrame:
+    def snapshot(self, timing=None) -> PendingFrame:
         """Start copying the current frame to the host and return at once (solver/snapshot.py).
 
         The step may go on while the copies run; ``result()`` (on a writer thread, say) waits for them and
-        assembles the :class:`Frame` of :meth:`frame`.
+        assembles the :class:`Frame` of :meth:`frame`. ``timing``: a pair of CUDA timing events that the
+        copies are recorded between (``turbsph bench speed``).
         """
         s, n = self.state, self.state.count
         step = int(s.step_count.numpy()[0])  # scalars first: a host read after the copies would wait for them
@@ -802,7 +817,7 @@ class Simulation:
         self._launch(extrapolate_velocity, n, [s.v_half, s.accel_prev, s.dt, s.u])
         fields = {"x": s.x, "u": s.u, "rho": s.rho, "pressure": s.pressure, "ids": s.ids}
         fields.update({f"vorticity_{name}": arr for name, arr in self.turbulence.output_arrays().items()})
-        claim = self.snapshot_staging.copy(fields, n)
+        claim = self.snapshot_staging.copy(fields, n, timing=timing)
         field_data = {
             "scene": self.scene.name,
             "solver": self.method,
@@ -817,10 +832,10 @@ class Simulation:
 
         def assemble() -> Frame:
             host = dict(claim.wait())
-            x, u = host.pop("x"), host.pop("u")
+            x, u, ids = host.pop("x"), host.pop("u"), host.pop("ids")
             if not (np.isfinite(x).all() and np.isfinite(u).all()):
-                raise SimulationError(self._describe_failure(np.array([1, 0, -1, 0])))
-            point_data = {"velocity": u, "speed": vector_magnitude(u), "density": host.pop("rho"), "pressure": host.pop("pressure"), "id": host.pop("ids")}
+                raise SimulationError(self._nonfinite_frame_message(x, u, ids, step, t))
+            point_data = {"velocity": u, "speed": vector_magnitude(u), "density": host.pop("rho"), "pressure": host.pop("pressure"), "id": ids}
             for name, w in host.items():  # the carried vorticity of each scale (Eq. 12), large / normal / small
                 point_data[name] = w
                 point_data[f"{name}_magnitude"] = vector_magnitude(w)

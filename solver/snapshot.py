@@ -5,7 +5,7 @@ per field on the device's stream into a slot of page-locked (pinned) buffers,
 records an event and returns at once; the solver keeps launching steps, which
 the stream orders after the copies. The consumer (the frame writer's thread)
 waits on the event, copies the fields out of the slot and gives the slot back.
-Two slots: a third snapshot waits until the writer has taken one of them.
+Two slots; a third snapshot while both are unread is copied synchronously instead (never a wait).
 
 On the CPU the device arrays are host memory already; the fields are copied at
 once (the state changes with the next step) and nothing waits.
@@ -41,38 +41,55 @@ class SnapshotStaging:
         self.slot_count = slots
         self._slots: list[_Slot] = []
         self._free: list[_Slot] = []
-        self._cond = threading.Condition()
+        self._lock = threading.Lock()
         self._names: tuple = ()
 
-    def copy(self, arrays: dict, count: int) -> "SnapshotClaim":
-        """Start copying the first ``count`` entries of each device array into a free slot (blocks while none is)."""
-        if not self.device.is_cuda:
-            return SnapshotClaim({name: a.numpy()[:count].copy() for name, a in arrays.items()})
-        slot = self._acquire(arrays)
-        for name, a in arrays.items():
-            if count:
-                wp.copy(slot.arrays[name], a, count=count)
-        self.device.stream.record_event(slot.event)  # on the stream that runs the copies and the steps
+    def copy(self, arrays: dict, count: int, timing=None) -> "SnapshotClaim":
+        """Start copying the first ``count`` entries of each device array into a free slot.
+
+        With no free slot (two snapshots still unread) the copy is made synchronously into new host arrays
+        instead of waiting: a caller that holds its snapshots can never block itself. ``timing``: a pair of
+        CUDA timing events recorded around the copies (benchmarks).
+        """
+        slot = self._acquire(arrays) if self.device.is_cuda else None
+        stream = self.device.stream if self.device.is_cuda else None  # the copies run on it, behind the queued steps
+        if slot is None:
+            if timing is not None and stream is not None:
+                stream.record_event(timing[0])
+            host = {name: a.numpy()[:count].copy() for name, a in arrays.items()}
+            if timing is not None and stream is not None:
+                stream.record_event(timing[1])
+            return SnapshotClaim(host)
+        try:
+            if timing is not None:
+                stream.record_event(timing[0])
+            for name, a in arrays.items():
+                if count:
+                    wp.copy(slot.arrays[name], a, count=count)
+            stream.record_event(slot.event)
+            if timing is not None:
+                stream.record_event(timing[1])
+        except BaseException:
+            self._release(slot)
+            raise
         return SnapshotClaim(None, staging=self, slot=slot, names=tuple(arrays), count=count)
 
-    def _acquire(self, arrays: dict) -> _Slot:
+    def _acquire(self, arrays: dict):
+        """A free slot for these fields, or None when both are held by unread snapshots."""
         names = tuple((name, a.shape[0], a.dtype) for name, a in arrays.items())
-        with self._cond:
-            if names != self._names:  # first use, or the field set changed: new buffers once all are back
-                while len(self._free) < len(self._slots):
-                    self._cond.wait()
+        with self._lock:
+            if names != self._names:
+                if len(self._free) < len(self._slots):
+                    return None  # the field set changed while a snapshot is unread: not now
                 self._slots = [_Slot(arrays, self.device) for _ in range(self.slot_count)]
                 self._free = list(self._slots)
                 self._names = names
-            while not self._free:
-                self._cond.wait()
-            return self._free.pop()
+            return self._free.pop() if self._free else None
 
     def _release(self, slot: _Slot) -> None:
-        with self._cond:
-            if slot in self._slots:
+        with self._lock:
+            if slot in self._slots and slot not in self._free:
                 self._free.append(slot)
-            self._cond.notify_all()
 
     def pinned_bytes(self) -> int:
         return sum(a.size * wp.types.type_size_in_bytes(a.dtype) for s in self._slots for a in s.arrays.values())
@@ -92,23 +109,22 @@ class SnapshotClaim:
             if self._host is None:
                 if self._slot is None:
                     raise RuntimeError("the snapshot was released before it was read")
+                slot, self._slot = self._slot, None
                 try:
-                    wp.synchronize_event(self._slot.event)
-                    self._host = {name: self._slot.arrays[name].numpy()[: self._count].copy() for name in self._names}
+                    wp.synchronize_event(slot.event)
+                    self._host = {name: slot.arrays[name].numpy()[: self._count].copy() for name in self._names}
                 finally:
-                    self._give_back()
+                    self._staging._release(slot)
             return self._host
 
     def release(self) -> None:
         with self._lock:
-            self._give_back()
-
-    def _give_back(self) -> None:
-        if self._slot is not None:
-            slot, self._slot = self._slot, None
-            if self._host is None:
-                wp.synchronize_event(slot.event)  # the copies must land before the buffers are reused
-            self._staging._release(slot)
+            if self._slot is not None:
+                slot, self._slot = self._slot, None
+                try:
+                    wp.synchronize_event(slot.event)  # the copies must land before the buffers are reused
+                finally:
+                    self._staging._release(slot)
 
 
 def vector_magnitude(v: np.ndarray) -> np.ndarray:

@@ -202,10 +202,14 @@ EMITTER_SCENE = {
 }
 
 
-def test_round_trip_with_emitters_and_outflow(tmp_path):
+@pytest.mark.parametrize("vorticity", [False, True], ids=["plain", "normal-scale vorticity"])
+def test_round_trip_with_emitters_and_outflow(tmp_path, vorticity):
     from solver.scene import scene_from_dict
 
-    scene = scene_from_dict(json.loads(json.dumps(EMITTER_SCENE)))
+    data = json.loads(json.dumps(EMITTER_SCENE))
+    if vorticity:  # new particles in slots freed by the outflow must not inherit the carried vorticity left there
+        data["turbulence"] = {"normal": {"k": 1.0}}
+    scene = scene_from_dict(data)
     a, b, ref, got = _continue_from_checkpoint(scene, tmp_path, checkpoint_at=3, frames=5)
     assert a.sources.emitted > 0 and a.sources.removed > 0, "the scene must emit and remove particles before the checkpoint"
     assert (b.sources.emitted, b.sources.removed, b.sources.next_id) == (a.sources.emitted, a.sources.removed, a.sources.next_id)

@@ -109,3 +109,20 @@ def test_a_dropped_snapshot_gives_its_staging_back():
         sim.snapshot()  # never resolved: each is dropped at once (on CUDA it held a pinned slot)
         gc.collect()
     assert sim.frame().particle_count == sim.particle_count  # a further snapshot still finds a free slot
+
+
+def test_a_non_finite_snapshot_is_described_from_its_own_copy():
+    from solver.simulation import SimulationError
+
+    sim = Simulation(load_scene(SCENES / "quick.toml", ["output.frames=2"]), device=DEVICE)
+    sim.advance_frame()
+    x = sim.state.x.numpy()
+    x[7] = np.nan
+    sim.state.x.assign(x)
+    bad_id = int(sim.state.ids.numpy()[7])
+    pending = sim.snapshot()
+    sim.state.x.assign(np.zeros_like(x))  # the live state changes after the snapshot; the message must not follow it
+    with pytest.raises(SimulationError, match=rf"1 particles got non-finite .*particle {bad_id}\).* at step {pending.step}, t = {pending.time:.5g} s"):
+        pending.result()
+    with pytest.raises(SimulationError):  # the same error again, not a different one
+        pending.result()
