@@ -144,8 +144,12 @@ def time_steps(sim, *, warmup_steps: int, batch: int, min_seconds: float) -> tup
 
 
 def measure_size(scene_path: str, *, target: int, variant: str, device: str, warmup_steps: int, batch: int,
-                 min_seconds: float, profile: bool, overrides=(), graph=None) -> dict:
-    """One row of the sweep: the scene at ``target`` particles, conventional or the full method."""
+                 min_seconds: float, profile: bool, overrides=(), graph=None, settle_frames: int = 0) -> dict:
+    """One row of the sweep: the scene at ``target`` particles, conventional or the full method.
+
+    ``settle_frames``: whole frames run first (cell sorting, kernel regeneration included), so that the
+    timed steps start from a flow that has mixed instead of the lattice start.
+    """
     import numpy as np
     import warp as wp
 
@@ -160,9 +164,11 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
     before = wp.get_mempool_used_mem_current(dev) if pooled else 0
     t0 = time.perf_counter()
     sim = Simulation(scene, device=device, graph=graph)
-    sim.state.frame_end.assign(np.array([1.0e30], dtype=np.float64))  # free-running steps: no frame-time clamp
-    sim.turbulence.start_frame(0)  # instant kernels exist (else the large scale has nothing to do and looks free)
     setup_s = time.perf_counter() - t0
+    for _ in range(settle_frames):
+        sim.advance_frame()
+    sim.state.frame_end.assign(np.array([1.0e30], dtype=np.float64))  # free-running steps: no frame-time clamp
+    sim.turbulence.start_frame(sim.frame_index)  # instant kernels exist (else the large scale has nothing to do and looks free)
     steps, seconds = time_steps(sim, warmup_steps=warmup_steps, batch=batch, min_seconds=min_seconds)
     stats = sim.reset_stats()
     n = sim.particle_count
@@ -182,6 +188,8 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
         "pressure_iterations_per_step": stats.pressure_iterations / max(stats.steps, 1),
         "bytes_per_particle": bytes_per_particle, "memory_source": memory_source, "setup_seconds": setup_s,
         "graph": sim.use_graph,
+        "settle_frames": settle_frames,
+        "sort_every": scene.solver.sort_every,
         "simulated_seconds": sim.time,
     }
     if profile:
@@ -269,6 +277,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--batch", type=int, default=20, help="steps per timed batch (default 20)")
     ap.add_argument("--min-seconds", type=float, default=2.0, help="time batches until this much wall time (default 2)")
     ap.add_argument("--profile", action="store_true", help="also time each pass and the frame snapshot")
+    ap.add_argument("--settle-frames", type=int, default=0, help="whole frames to run before timing, so the flow has mixed (default 0: the lattice start)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="extra scene override, e.g. solver.method=wcsph")
     ap.add_argument("--json", help="write the rows here (JSON)")
     ap.add_argument("--markdown", help="write the table here (Markdown)")
@@ -297,13 +306,17 @@ def run_sweep(args) -> int:
         if v not in ("auto", "graph", "host"):
             print(f"turbsph: error: --loops {v!r}: use auto, graph and/or host", file=sys.stderr)
             return 2
+    if args.settle_frames < 0:
+        print(f"turbsph: error: --settle-frames {args.settle_frames}: must be >= 0", file=sys.stderr)
+        return 2
     rows = []
     for target in sizes:
         for variant, loop in [(v, lp) for v in variants for lp in loops]:
             graph = {"auto": None, "graph": True, "host": False}[loop]
             try:
                 r = measure_size(args.scene, target=target, variant=variant, device=device, warmup_steps=args.warmup_steps, batch=args.batch,
-                                 min_seconds=args.min_seconds, profile=args.profile and loop != "graph", overrides=args.overrides, graph=graph)
+                                 min_seconds=args.min_seconds, profile=args.profile and loop != "graph", overrides=args.overrides, graph=graph,
+                                 settle_frames=args.settle_frames)
             except (SimulationError, MemoryError, SceneError) as err:  # one size failing keeps the sweep going, and says why
                 print(f"{variant:12s} {target:>10,} particles  failed: {err}", file=sys.stderr, flush=True)
                 rows.append({"variant": variant, "target": target, "error": str(err)})

@@ -31,6 +31,17 @@ def test_bench_speed_writes_rows_that_add_up(tmp_path):
 
 def test_bench_speed_refuses_a_bad_size():
     assert_bad_input(run_cli("bench", "speed", "--device", "cpu", "--sizes", "lots"), "--sizes", "lots")
+    assert_bad_input(run_cli("bench", "speed", "--device", "cpu", "--settle-frames", "-1"), "--settle-frames")
+
+
+def test_bench_speed_settles_the_flow_before_timing(tmp_path):
+    out = tmp_path / "speed.json"
+    proc = run_cli("bench", "speed", "--device", "cpu", "--sizes", "3k", "--variants", "conventional", "--settle-frames", "2",
+                   "--warmup-steps", "2", "--batch", "2", "--min-seconds", "0.05", "--json", out, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (row,) = json.loads(out.read_text())
+    assert row["settle_frames"] == 2 and row["sort_every"] == 1
+    assert row["simulated_seconds"] > 2 / 50  # past two frames of the quick dam break (50 frames/s) before timing
 
 
 def test_bench_poisson_rows(tmp_path):
