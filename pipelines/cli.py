@@ -421,7 +421,7 @@ def cmd_run(args) -> int:
         failed = writer.error  # a frame handed over before the detector fired may itself have failed to write
         if failed is not None and failed.frame_index is not None:
             last_good = min(last_good, failed.frame_index - 1)
-        kept = f"frames 0..{last_good} are kept in {out}" if last_good >= 0 else f"no frame was written to {out}"
+        kept = _kept_frames(last_good, out)
         print(f"turbsph: error: {_one_line(err)}; {kept}", file=sys.stderr)
         code = EXIT_UNSTABLE
     except (FrameWriteError, OSError) as err:
@@ -431,7 +431,7 @@ def cmd_run(args) -> int:
         if isinstance(err, FrameWriteError) and isinstance(err.__cause__, SimulationError):
             # a frame's copy, assembled on the writer thread, was not finite: the frames before it are on disk
             last_good = (err.frame_index if err.frame_index is not None else last_good + 1) - 1
-            kept = f"frames 0..{last_good} are kept in {out}" if last_good >= 0 else f"no frame was written to {out}"
+            kept = _kept_frames(last_good, out)
             print(f"turbsph: error: {_one_line(err.__cause__)}; {kept}", file=sys.stderr)
             code = EXIT_UNSTABLE
         else:
@@ -445,6 +445,11 @@ def cmd_run(args) -> int:
         raise
     _write_run_record(out, scene, sim, device, code, last_good, first)
     return code
+
+
+def _kept_frames(last_good: int, out) -> str:
+    """What an interrupted run leaves on disk, for its one-line error."""
+    return f"frames 0..{last_good} are kept in {out}" if last_good >= 0 else f"no frame was written to {out}"
 
 
 TIMINGS_HEADER = ["frame", "time", "steps", "wall_seconds", "particles", "pressure_iterations"]

@@ -235,8 +235,7 @@ class Simulation:
         self.sort_every = solver.sort_every
         self.reorder = None
         if self.sort_every > 0 or self.sources.removes:
-            self.reorder = ParticleReorder(self.state, self.turbulence.per_particle_arrays, self.device)
-        self.sources.reorder = self.reorder
+            self._ensure_reorder()
         self.snapshot_staging = SnapshotStaging(self.device)
         visc = 0 if self.turbulence.replaces_viscosity else int(TERM_VISCOSITY)
         self.terms_full = int(TERM_PRESSURE) | visc | int(TERM_GRAVITY)
@@ -732,13 +731,18 @@ class Simulation:
         self.frame_index += 1
         self.stats.wall_seconds += time.perf_counter() - t0
 
+    def _ensure_reorder(self) -> ParticleReorder:
+        """The one permutation path for cell sorting and outflow compaction (allocated on first need)."""
+        if self.reorder is None:
+            self.reorder = self.sources.reorder = ParticleReorder(self.state, self.turbulence.per_particle_arrays, self.device)
+        return self.reorder
+
     def sort_particles(self) -> None:
         """Reorder the particles by fluid hash-grid cell (solver/reorder.py); ``id`` keeps each particle's identity."""
         n = self.state.count
         if n <= 1:
             return
-        if self.reorder is None:  # a scene with sorting off, sorted on request
-            self.reorder = self.sources.reorder = ParticleReorder(self.state, self.turbulence.per_particle_arrays, self.device)
+        self._ensure_reorder()  # a scene with sorting off may still be sorted on request
         self._build_grid()
         self.reorder.sort_by_cell(self.fluid_nb.grid, n)
 
@@ -792,7 +796,6 @@ class Simulation:
         run on the writer thread while the solver steps on)."""
         bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(u).all(axis=1))
         k = int(np.argmax(bad))
-        where = ""
         if np.isfinite(x[k]).all():
             where = f" (particle {int(ids[k])} at ({x[k][0]:.4g}, {x[k][1]:.4g}, {x[k][2]:.4g}) m)"
         else:

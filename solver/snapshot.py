@@ -51,28 +51,25 @@ class SnapshotStaging:
         instead of waiting: a caller that holds its snapshots can never block itself. ``timing``: a pair of
         CUDA timing events recorded around the copies (benchmarks).
         """
-        slot = self._acquire(arrays) if self.device.is_cuda else None
         stream = self.device.stream if self.device.is_cuda else None  # the copies run on it, behind the queued steps
+        slot = self._acquire(arrays) if stream is not None else None
+        if timing is not None and stream is not None:
+            stream.record_event(timing[0])
         if slot is None:
-            if timing is not None and stream is not None:
-                stream.record_event(timing[0])
-            host = {name: a.numpy()[:count].copy() for name, a in arrays.items()}
-            if timing is not None and stream is not None:
-                stream.record_event(timing[1])
-            return SnapshotClaim(host)
-        try:
-            if timing is not None:
-                stream.record_event(timing[0])
-            for name, a in arrays.items():
-                if count:
-                    wp.copy(slot.arrays[name], a, count=count)
-            stream.record_event(slot.event)
-            if timing is not None:
-                stream.record_event(timing[1])
-        except BaseException:
-            self._release(slot)
-            raise
-        return SnapshotClaim(None, staging=self, slot=slot, names=tuple(arrays), count=count)
+            claim = SnapshotClaim({name: a.numpy()[:count].copy() for name, a in arrays.items()})
+        else:
+            try:
+                for name, a in arrays.items():
+                    if count:
+                        wp.copy(slot.arrays[name], a, count=count)
+                stream.record_event(slot.event)
+            except BaseException:
+                self._release(slot)
+                raise
+            claim = SnapshotClaim(None, staging=self, slot=slot, names=tuple(arrays), count=count)
+        if timing is not None and stream is not None:
+            stream.record_event(timing[1])
+        return claim
 
     def _acquire(self, arrays: dict):
         """A free slot for these fields, or None when both are held by unread snapshots."""
@@ -90,9 +87,6 @@ class SnapshotStaging:
         with self._lock:
             if slot in self._slots and slot not in self._free:
                 self._free.append(slot)
-
-    def pinned_bytes(self) -> int:
-        return sum(a.size * wp.types.type_size_in_bytes(a.dtype) for s in self._slots for a in s.arrays.values())
 
 
 class SnapshotClaim:
