@@ -188,12 +188,15 @@ def particle_shift(
     g = wp.vec3(0.0)
     base = i * fluid.max_count
     vol = p.mass / p.rest_density
-    for k in range(fluid.count[i]):
-        j = fluid.index[base + k]
+    k = base
+    k_end = base + fluid.count[i]
+    while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
+        j = fluid.index[k]
         if j != i:
             d = pair_vector(xi, x[j], p)
             fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref
             g += vol * (1.0 + 0.2 * fw * fw * fw * fw) * cubic_grad_w(d, p.support)
+        k += 1
     s = -coeff * p.support * p.support * g
     cap = 0.1 * p.spacing
     ls = wp.length(s)

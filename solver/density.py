@@ -21,13 +21,19 @@ def density_at(
     """rho_i = m sum_j W(x_i - x_j) + sum_b psi_b W(x_i - x_b), at (possibly predicted) positions."""
     rho = float(0.0)
     base = i * fluid.max_count
-    for k in range(fluid.count[i]):
-        j = fluid.index[base + k]
+    k = base
+    k_end = base + fluid.count[i]
+    while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
+        j = fluid.index[k]
         rho += p.mass * cubic_w(wp.length(pair_vector(xi, x[j], p)), p.support)
+        k += 1
     bbase = i * bnd.max_count
-    for k in range(bnd.count[i]):
-        b = bnd.index[bbase + k]
+    k = bbase
+    k_end = bbase + bnd.count[i]
+    while k < k_end:
+        b = bnd.index[k]
         rho += bpsi[b] * cubic_w(wp.length(pair_vector(xi, bx[b], p)), p.support)
+        k += 1
     return rho
 
 
@@ -56,7 +62,10 @@ def compute_boundary_psi(
     b = wp.tid()
     s = float(0.0)
     base = b * bnd_self.max_count
-    for k in range(bnd_self.count[b]):
-        j = bnd_self.index[base + k]
+    k = base
+    k_end = base + bnd_self.count[b]
+    while k < k_end:
+        j = bnd_self.index[k]
         s += cubic_w(wp.length(pair_vector(bx[b], bx[j], p)), p.support)
+        k += 1
     bpsi[b] = p.boundary_psi_scale * p.rest_density / s

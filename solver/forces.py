@@ -57,8 +57,10 @@ def compute_accelerations(
     if (terms & TERM_GRAVITY) != 0:
         a = p.gravity
     base = i * fluid.max_count
-    for k in range(fluid.count[i]):
-        j = fluid.index[base + k]
+    k = base
+    k_end = base + fluid.count[i]
+    while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
+        j = fluid.index[k]
         if j != i:
             d = pair_vector(xi, x[j], p)
             g = cubic_grad_w(d, p.support)
@@ -72,15 +74,19 @@ def compute_accelerations(
                     a -= p.mass * rij * (fw * fw * fw * fw) * g
             if include_viscosity != 0 and p.viscosity_coeff > 0.0:
                 a += (p.viscosity_coeff * p.mass / rho[j] * wp.dot(ui - u[j], d) / (wp.dot(d, d) + eps)) * g
+        k += 1
     bbase = i * bnd.max_count
-    for k in range(bnd.count[i]):
-        b = bnd.index[bbase + k]
+    k = bbase
+    k_end = bbase + bnd.count[i]
+    while k < k_end:
+        b = bnd.index[k]
         d = pair_vector(xi, bx[b], p)
         g = cubic_grad_w(d, p.support)
         if include_pressure != 0:
             a -= bpsi[b] * pi_term * g
         if include_viscosity != 0 and p.boundary_viscosity_coeff > 0.0:
             a += (p.boundary_viscosity_coeff * bpsi[b] / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
+        k += 1
     accel[i] = a
     wp.atomic_max(max_accel, 0, wp.length(a))
 
@@ -104,13 +110,19 @@ def pressure_accelerations(
     pi_term = pressure[i] / (rhoi * rhoi)
     a = wp.vec3(0.0)
     base = i * fluid.max_count
-    for k in range(fluid.count[i]):
-        j = fluid.index[base + k]
+    k = base
+    k_end = base + fluid.count[i]
+    while k < k_end:
+        j = fluid.index[k]
         if j != i:
             rhoj = rho[j]
             a -= p.mass * (pi_term + pressure[j] / (rhoj * rhoj)) * cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+        k += 1
     bbase = i * bnd.max_count
-    for k in range(bnd.count[i]):
-        b = bnd.index[bbase + k]
+    k = bbase
+    k_end = bbase + bnd.count[i]
+    while k < k_end:
+        b = bnd.index[k]
         a -= bpsi[b] * pi_term * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+        k += 1
     accel_p[i] = a

@@ -1,7 +1,7 @@
-"""Neighbour search: a Warp hash grid turned into fixed-capacity neighbour lists.
+"""Neighbour search: a cell grid (solver/cell_grid.py) turned into fixed-capacity neighbour lists.
 
 Lists are built once per step and then read by every pass (density, forces,
-each PCISPH iteration, vorticity), so the hash-grid walk and its distance tests
+each PCISPH iteration, vorticity), so the grid walk and its distance tests
 are paid once. Periodic axes are handled here: a particle within H of a
 periodic face also queries the grid at its image, and later passes recover the
 pair vector with :func:`pair_vector` (minimum image), so no pass needs to know
@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .cell_grid import CellGrid, CellGridView, row_range, row_span
 from .model import SphParams
 
 
@@ -74,7 +75,7 @@ def image_active(s: int, xi: wp.vec3, radius: float, p: SphParams) -> bool:
 
 @wp.kernel
 def build_neighbor_list(
-    grid: wp.uint64,
+    grid: CellGridView,
     source_x: wp.array(dtype=wp.vec3),
     query_x: wp.array(dtype=wp.vec3),
     radius: float,
@@ -86,6 +87,7 @@ def build_neighbor_list(
     """Collect every source point within ``radius`` of each query point (periodic images included)."""
     i = wp.tid()
     xi = query_x[i]
+    ids = grid.ids
     r2 = radius * radius
     n = int(0)
     base = i * out.max_count
@@ -95,12 +97,19 @@ def build_neighbor_list(
     for s in range(shifts):
         if image_active(s, xi, radius, p):
             q = xi + image_offset(s, p)
-            for j in wp.hash_grid_query(grid, q, radius):
-                d = q - source_x[j]
-                if wp.dot(d, d) < r2:
-                    if n < out.max_count:
-                        out.index[base + n] = j
-                    n += 1
+            span = row_span(grid, q, radius)
+            for kz in range(span[2], span[3] + 1):
+                for ky in range(span[0], span[1] + 1):
+                    run = row_range(grid, q, r2, ky, kz)
+                    t = run[0]
+                    while t < run[1]:  # a while loop: Warp's CPU code for a dynamic range() is ~3x slower here
+                        j = ids[t]
+                        d = q - source_x[j]
+                        if wp.dot(d, d) < r2:
+                            if n < out.max_count:
+                                out.index[base + n] = j
+                            n += 1
+                        t += 1
     if n > out.max_count:
         wp.atomic_max(overflow, 0, n)
         n = out.max_count
@@ -117,7 +126,7 @@ def list_capacity(support_factor: float, at_2d: int = FLUID_NEIGHBORS_AT_2D) -> 
 
 
 class NeighborSearch:
-    """A hash grid over ``source`` points and the neighbour list of ``query`` points.
+    """A cell grid over ``source`` points and the neighbour list of ``query`` points.
 
     Parameters
     ----------
@@ -129,17 +138,27 @@ class NeighborSearch:
         Search radius [m] (the kernel support H).
     periodic : bool
         Whether any axis is periodic (image queries are compiled in at run time).
-    grid : wp.HashGrid, optional
+    bounds : (lo, hi), optional
+        The box the source points live in (the domain for fluid, the points' bounds for boundaries);
+        points outside it stay found (edge cells), only slower. Needed unless ``grid`` is given.
+    source_capacity : int, optional
+        Source points the grid is first sized for (default: ``capacity``).
+    cells_per_radius : int
+        Grid cells per ``radius`` (solver/cell_grid.py).
+    grid : CellGrid, optional
         Share another search's grid instead of allocating one.
     """
 
-    def __init__(self, *, capacity: int, max_neighbors: int, radius: float, periodic: bool, device, grid_dim: int = 128, grid=None):
+    def __init__(self, *, capacity: int, max_neighbors: int, radius: float, periodic: bool, device, bounds=None,
+                 source_capacity: int | None = None, cells_per_radius: int = 1, grid: CellGrid | None = None):
         self.radius = float(radius)
         self.use_images = 1 if periodic else 0
         self.device = device
         if grid is None:  # else: query an existing grid (built by its owner)
-            grid = wp.HashGrid(grid_dim, grid_dim, grid_dim, device=device)
-            grid.reserve(max(capacity, 1))
+            if bounds is None:
+                raise ValueError("NeighborSearch needs bounds=(lo, hi) or a grid to share")
+            grid = CellGrid(bounds[0], bounds[1], self.radius, capacity=source_capacity or capacity, device=device,
+                            cells_per_radius=cells_per_radius)
         self.grid = grid
         self.lists = NeighborList()
         self.lists.count = wp.zeros(max(capacity, 1), dtype=wp.int32, device=device)
@@ -148,13 +167,13 @@ class NeighborSearch:
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
 
     def build_grid(self, source_x: wp.array) -> None:
-        self.grid.build(source_x, self.radius)
+        self.grid.build(source_x)
 
     def query(self, source_x: wp.array, query_x: wp.array, n_query: int, params: SphParams) -> None:
         wp.launch(
             build_neighbor_list,
             dim=n_query,
-            inputs=[self.grid.id, source_x, query_x, self.radius, params, self.use_images, self.lists, self.overflow],
+            inputs=[self.grid.view, source_x, query_x, self.radius, params, self.use_images, self.lists, self.overflow],
             device=self.device,
         )
 

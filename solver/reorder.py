@@ -5,8 +5,8 @@ Every per-particle array that lives from one step to the next (the state of
 gathered through one index array, ``dst[k] = src[order[k]]`` for k < count.
 Two orders use it:
 
-* **cell order** (:meth:`ParticleReorder.sort_by_cell`): the fluid hash grid's
-  spatially sorted order (``wp.hash_grid_point_id``), so that particles that
+* **cell order** (:meth:`ParticleReorder.sort_by_cell`): the fluid cell grid's
+  sorted order (solver/cell_grid.py; x fastest), so that particles that
   share a grid cell are adjacent in memory. Neighbour gathers of a warp of
   threads then read a few contiguous runs instead of scattered sectors
   (docs/performance.md, finding 5).
@@ -24,12 +24,7 @@ from typing import Callable
 
 import warp as wp
 
-
-@wp.kernel
-def cell_order(grid: wp.uint64, order: wp.array(dtype=wp.int32)):
-    """order[k] = the particle at position k of the grid's cell-sorted order."""
-    k = wp.tid()
-    order[k] = wp.hash_grid_point_id(grid, k)
+from .cell_grid import CellGrid
 
 
 @wp.kernel
@@ -98,12 +93,12 @@ class ParticleReorder:
                 wp.launch(kernel, dim=count, inputs=[arr, self.order, scratch], device=self.device)
                 wp.copy(arr, scratch, count=count)
 
-    def sort_by_cell(self, grid: wp.HashGrid, count: int) -> None:
+    def sort_by_cell(self, grid: CellGrid, count: int) -> None:
         """Reorder the particles into ``grid``'s cell order; ``grid`` must be built over the current positions
         of exactly ``count`` particles (and is stale afterwards: the next step rebuilds it)."""
         if count <= 1:
             return
-        wp.launch(cell_order, dim=count, inputs=[grid.id, self.order], device=self.device)
+        wp.copy(self.order, grid.sorted_ids(), count=count)
         self.apply(count)
         self.sorts += 1
 

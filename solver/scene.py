@@ -229,7 +229,11 @@ class SolverSettings:
         default=0.0, metadata=_doc("particle-shifting coefficient (Lind et al. 2012), 0 = off; 0.01..0.1 for flows without a free surface")
     )
     sort_every: int = field(
-        default=1, metadata=_doc("reorder the particles by hash-grid cell at the start of every n-th frame, for memory locality on the GPU; 0 = never")
+        default=1, metadata=_doc("reorder the particles by grid cell at the start of every n-th frame, for memory locality on the GPU; 0 = never")
+    )
+    grid_cells_per_support: int = field(
+        default=1,
+        metadata=_doc("cells per support radius H in the neighbour grid: 1 walks the fewest rows (fastest on the CPU), 2 or 3 load fewer candidates; results are the same"),
     )
     wcsph: WCSPHSettings = field(default_factory=WCSPHSettings, metadata=_doc("WCSPH settings"))
     pcisph: PCISPHSettings = field(default_factory=PCISPHSettings, metadata=_doc("PCISPH settings"))
@@ -239,6 +243,7 @@ class SolverSettings:
         _check(self.max_dt > 0, "max_dt", "must be positive")
         _check(0 < self.min_dt <= self.max_dt, "min_dt", "must be positive and <= max_dt")
         _check(self.sort_every >= 0, "sort_every", f"must be >= 0 (0: never sort), got {self.sort_every}")
+        _check(self.grid_cells_per_support in (1, 2, 3), "grid_cells_per_support", f"must be 1, 2 or 3, got {self.grid_cells_per_support}")
         _check(0.0 <= self.particle_shifting <= 0.5, "particle_shifting", f"must be in [0, 0.5], got {self.particle_shifting}")
 
 

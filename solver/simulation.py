@@ -34,6 +34,7 @@ from .advection import (
     apply_shift,
     particle_shift,
 )
+from .cell_grid import estimated_grid_bytes
 from .density import compute_boundary_psi, compute_density
 from .forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY, compute_accelerations, pressure_accelerations
 from .frame import Frame, PendingFrame
@@ -66,7 +67,12 @@ def estimated_bytes(capacity: int, boundary: int, scene: Scene) -> int:
         per += 2 * 4  # keep mask and slots of the outflow compaction
     if scene.solver.sort_every > 0 or scene.domain.open_faces or scene.domain.open_top:
         per += ParticleReorder.BYTES_PER_PARTICLE
-    return capacity * per + boundary * (12 + 4 + 4 + list_capacity(sf, BOUNDARY_SELF_NEIGHBORS_AT_2D) * 4) + 64 * 2**20  # + hash grids, slack
+    support = sf * scene.particles.spacing
+    cells = scene.solver.grid_cells_per_support
+    grids = estimated_grid_bytes(scene.domain.lo, scene.domain.hi, support, capacity, cells)  # fluid
+    grids += estimated_grid_bytes(scene.domain.lo, scene.domain.hi, support, boundary, cells)  # boundary (about the domain's box)
+    boundary_bytes = boundary * (12 + 4 + 4 + list_capacity(sf, BOUNDARY_SELF_NEIGHBORS_AT_2D) * 4)
+    return capacity * per + boundary_bytes + grids + 64 * 2**20  # + the instant kernels' hash grid, slack
 
 
 def _check_memory(device, capacity: int, boundary: int, scene: Scene) -> None:
@@ -151,7 +157,7 @@ class Simulation:
         device, the host checking the time between steps. False: the host
         loop (dozens of launches and a read per PCISPH iteration per step).
         A level the device cannot capture or instantiate falls back to the
-        next with a one-line warning. The fluid hash grid is built eagerly
+        next with a one-line warning. The fluid cell grid is built eagerly
         before each captured step (Warp's radix sort cannot run inside a
         captured CUDA graph: on an H100 the frame level failed to instantiate
         and steps captured with the build in them went wrong), so the frame
@@ -191,12 +197,17 @@ class Simulation:
 
         periodic = any(self.model.periodic)
         max_nb = list_capacity(scene.particles.support_factor)
-        self.fluid_nb = NeighborSearch(capacity=n, max_neighbors=max_nb, radius=self.model.support, periodic=periodic, device=self.device)
+        domain = (scene.domain.lo, scene.domain.hi)
+        cells = scene.solver.grid_cells_per_support
+        self.fluid_nb = NeighborSearch(capacity=n, max_neighbors=max_nb, radius=self.model.support, periodic=periodic, device=self.device,
+                                       bounds=domain, cells_per_radius=cells)
         self.has_boundary = len(self.boundary_x) > 0
         nb = max(len(self.boundary_x), 1)
         self.bx = wp.array(self.boundary_x.astype(np.float32) if self.has_boundary else np.zeros((1, 3), np.float32), dtype=wp.vec3, device=self.device)
         self.bpsi = wp.zeros(nb, dtype=float, device=self.device)
-        self.bnd_nb = NeighborSearch(capacity=n, max_neighbors=max_nb, radius=self.model.support, periodic=periodic, device=self.device)
+        bnd_bounds = (self.boundary_x.min(axis=0), self.boundary_x.max(axis=0)) if self.has_boundary else domain
+        self.bnd_nb = NeighborSearch(capacity=n, max_neighbors=max_nb, radius=self.model.support, periodic=periodic, device=self.device,
+                                     bounds=bnd_bounds, source_capacity=nb, cells_per_radius=cells)
         if self.has_boundary:
             self._init_boundary_psi(periodic)
         else:
@@ -410,7 +421,7 @@ class Simulation:
         self._query_neighbors()
 
     def _build_grid(self):
-        """The fluid hash grid at the current positions (never inside a captured CUDA graph: see the graph path)."""
+        """The fluid cell grid at the current positions (never inside a captured CUDA graph: see the graph path)."""
         s, n = self.state, self.state.count
         if n:
             self.fluid_nb.build_grid(s.x[:n])
@@ -738,7 +749,7 @@ class Simulation:
         return self.reorder
 
     def sort_particles(self) -> None:
-        """Reorder the particles by fluid hash-grid cell (solver/reorder.py); ``id`` keeps each particle's identity."""
+        """Reorder the particles by fluid grid cell (solver/reorder.py); ``id`` keeps each particle's identity."""
         n = self.state.count
         if n <= 1:
             return

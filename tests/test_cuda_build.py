@@ -10,6 +10,7 @@ import pytest
 import warp as wp
 
 MODULES = [
+    "solver.cell_grid",
     "solver.neighbors",
     "solver.density",
     "solver.forces",

@@ -1,4 +1,4 @@
-"""SPH kernel moments and the hash-grid neighbour lists against brute force."""
+"""SPH kernel moments and the cell-grid neighbour lists against brute force."""
 
 import math
 
@@ -71,21 +71,10 @@ def _params(lo, hi, periodic):
     return p
 
 
-@pytest.mark.parametrize("periodic", [(False, False, False), (True, False, True)])
-def test_neighbor_lists_equal_brute_force(periodic):
-    rng = np.random.default_rng(2)
-    lo, hi = np.zeros(3), np.array([1.0, 0.6, 0.3])
-    x = rng.uniform(lo, hi, size=(3000, 3))
-    radius = 0.06
-    search = NeighborSearch(capacity=len(x), max_neighbors=128, radius=radius, periodic=any(periodic), device=DEVICE)
-    xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=DEVICE)
-    search.build_grid(xa)
-    search.query(xa, xa, len(x), _params(lo, hi, periodic))
-    assert search.overflow.numpy()[0] == 0
-    got = search.lists_numpy(len(x))
+def _brute_force_check(x_src, x_query, got, radius, lo, hi, periodic, rng, samples=300):
     size = hi - lo
-    for i in rng.choice(len(x), 300, replace=False):
-        dvec = x[i] - x
+    for i in rng.choice(len(x_query), min(samples, len(x_query)), replace=False):
+        dvec = x_query[i] - x_src
         for a in range(3):
             if periodic[a]:
                 dvec[:, a] -= size[a] * np.round(dvec[:, a] / size[a])
@@ -93,4 +82,62 @@ def test_neighbor_lists_equal_brute_force(periodic):
         # float32 positions: pairs within 1e-6 of the radius may go either way
         sure = np.nonzero(r < radius - 1e-6)[0]
         maybe = np.nonzero(r < radius + 1e-6)[0]
-        assert set(sure) <= set(got[i]) <= set(maybe)
+        assert set(sure) <= set(got[i]) <= set(maybe), f"query {i} at {x_query[i]}"
+
+
+@pytest.mark.parametrize("periodic", [(False, False, False), (True, False, True)])
+def test_neighbor_lists_equal_brute_force(periodic):
+    rng = np.random.default_rng(2)
+    lo, hi = np.zeros(3), np.array([1.0, 0.6, 0.3])
+    x = rng.uniform(lo, hi, size=(3000, 3))
+    radius = 0.06
+    search = NeighborSearch(capacity=len(x), max_neighbors=128, radius=radius, periodic=any(periodic), device=DEVICE, bounds=(lo, hi))
+    xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=DEVICE)
+    search.build_grid(xa)
+    search.query(xa, xa, len(x), _params(lo, hi, periodic))
+    assert search.overflow.numpy()[0] == 0
+    _brute_force_check(x, x, search.lists_numpy(len(x)), radius, lo, hi, periodic, rng)
+
+
+@pytest.mark.parametrize("radius_factor", [1.0, 2.0])
+def test_neighbors_outside_the_grid_box_and_at_twice_the_radius(radius_factor):
+    """Points past the box (clamped into its edge cells) are still found, also by a query at 2x the grid's
+    radius on the shared grid (the SSV filter's h_e = 2H walk)."""
+    rng = np.random.default_rng(5)
+    lo, hi = np.zeros(3), np.array([0.5, 0.4, 0.3])
+    inside = rng.uniform(lo, hi, size=(2000, 3))
+    outside = rng.uniform(lo - 0.15, hi + 0.15, size=(600, 3))  # about half of these lie past a face
+    x = np.concatenate([inside, outside])
+    radius = 0.05
+    grid_owner = NeighborSearch(capacity=len(x), max_neighbors=8, radius=radius, periodic=False, device=DEVICE, bounds=(lo, hi))
+    search = NeighborSearch(capacity=len(x), max_neighbors=256, radius=radius_factor * radius, periodic=False, device=DEVICE,
+                            grid=grid_owner.grid)
+    xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=DEVICE)
+    grid_owner.build_grid(xa)
+    search.query(xa, xa, len(x), _params(lo, hi, (False, False, False)))
+    assert search.overflow.numpy()[0] == 0
+    got = search.lists_numpy(len(x))
+    _brute_force_check(x, x, got, radius_factor * radius, lo, hi, (False,) * 3, rng, samples=400)
+    for i in range(2000, 2600, 7):  # every sampled outside query, too
+        _brute_force_check(x, x[i : i + 1], [got[i]], radius_factor * radius, lo, hi, (False,) * 3, np.random.default_rng(i), samples=1)
+
+
+def test_grid_sorts_points_by_cell_and_every_point_once():
+    """The grid's sorted ids are a permutation, in non-decreasing cell order (x fastest), stable within a cell."""
+    from solver.cell_grid import CellGrid
+
+    rng = np.random.default_rng(7)
+    lo, hi = np.zeros(3), np.array([0.4, 0.3, 0.2])
+    x = rng.uniform(lo - 0.05, hi + 0.05, size=(1500, 3)).astype(np.float32)
+    grid = CellGrid(lo, hi, 0.04, capacity=len(x), device=DEVICE)
+    grid.build(wp.array(x, dtype=wp.vec3, device=DEVICE))
+    ids = grid.sorted_ids().numpy()
+    assert sorted(ids.tolist()) == list(range(len(x)))
+    k = np.clip(np.floor((x - lo.astype(np.float32)) * np.float32(1.0 / grid.cell)), 0, np.array(grid.dims) - 1).astype(int)
+    key = (k[:, 2] * grid.dims[1] + k[:, 1]) * grid.dims[0] + k[:, 0]
+    assert np.all(np.diff(key[ids]) >= 0)
+    same = np.diff(key[ids]) == 0
+    assert np.all(np.diff(ids)[same] > 0)  # stable: by index within a cell
+    first = grid.first.numpy()
+    assert first[0] == 0 and first[-1] == len(x)
+    assert np.array_equal(np.diff(first), np.bincount(key, minlength=grid.num_cells))

@@ -32,12 +32,15 @@ def test_sorting_permutes_every_carried_array_and_groups_each_cell():
     assert np.array_equal(ids_before, ids_after)
     for a, b in zip(before, after):
         assert np.array_equal(a, b)  # a permutation: every value stays with its particle, bit for bit
-    # particles that share a grid cell (side = the support H) are one contiguous run
-    x = sim.state.x.numpy()[: sim.state.count]
-    cells = np.floor(x / sim.model.support).astype(np.int64)
-    keys = (cells[:, 0] * 1_000_003 + cells[:, 1]) * 1_000_033 + cells[:, 2]
-    runs = np.count_nonzero(np.diff(keys)) + 1
-    assert runs == len(np.unique(keys)) > 10
+    # particles that share a grid cell are one contiguous run, the cells in order (x fastest)
+    grid = sim.fluid_nb.grid
+    x = sim.state.x.numpy()[: sim.state.count]  # float32, the device's arithmetic
+    lo = np.array(sim.scene.domain.lo, dtype=np.float32)
+    cells = np.clip(np.floor((x - lo) * np.float32(1.0 / grid.cell)), 0, np.array(grid.dims) - 1).astype(np.int64)
+    keys = (cells[:, 2] * grid.dims[1] + cells[:, 1]) * grid.dims[0] + cells[:, 0]
+    assert grid.cell == pytest.approx(sim.model.support)  # cells of side H (solver/cell_grid.py)
+    assert np.all(np.diff(keys) >= 0)
+    assert np.count_nonzero(np.diff(keys)) + 1 == len(np.unique(keys)) > 10
 
 
 def test_sorting_changes_the_order_not_the_flow():

@@ -65,7 +65,7 @@ def test_ssv_tensor_matches_algorithm_1_and_vanishes_for_uniform_flow():
     he, alpha = 2 * sim.model.support, 0.4
 
     def run():
-        grid, im = sim.fluid_nb.grid.id, sim.fluid_nb.use_images
+        grid, im = sim.fluid_nb.grid.view, sim.fluid_nb.use_images
         wp.launch(ssv_filter_velocity, n, inputs=[grid, sim.state.x, sim.state.u, sim.params, im, he, alpha, arrays["ub"], arrays["up"], arrays["tau"]], device=DEVICE)
         wp.launch(ssv_vorticity, n, inputs=[sim.state.x, arrays["tau"], arrays["up"], sim.state.rho, sim.fluid_nb.lists, sim.params, arrays["f"], arrays["w"]], device=DEVICE)
         return {k: v.numpy()[:n] for k, v in arrays.items()}

@@ -6,6 +6,9 @@
 #   bash pipelines/device_runs/paper.sh long     # 100,000-step long runs (dam break, stream; method and conventional)
 #   SIZES=24k,1M,4M LONG_WALL=240 bash pipelines/device_runs/paper.sh rest   # sweep, then long runs, in one call
 #   bash pipelines/device_runs/paper.sh s3b      # CUDA tests, Table 1 dam pair, 10x dam pair + sorting before/after, sweep, graph
+#   bash pipelines/device_runs/paper.sh s4       # session 4: the cell grid before/after (old tree from .gpu/old_tree.tar.gz, same
+#                                                # card, same call), sweep 24k..4M, plain WCSPH 1M, 10x dam conventional
+#   bash pipelines/device_runs/paper.sh s4b      # whole dam-break runs on step graphs; the 10x dam unsorted; Table 1's stream pair
 #   LONG_TWO=1 LONG_WALL=540 ... long            # only the method's dam break and stream
 # Needs warp (.gpu/warp_device.sh) and the minimal VTK (.gpu/vtk_min.tar.xz: vtkCommonCore/DataModel/IOXML of the
 # vtk 9.7.2 cp312 wheel, the modules the frame writer imports). Results land in $OUT (8 files at most).
@@ -86,6 +89,47 @@ s3b)  # session 3, one call, most needed first (each part leaves its files in $O
     --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -30
   timeout 45 python -m pipelines.cli bench speed --device cuda --sizes 24k --loops graph,host --min-seconds 0.5 \
     --json "$OUT/speed_24k_graph_host.json" --markdown "$OUT/speed_24k_graph_host.md" 2>&1 | grep -v '^Module' | tail -6 ;;
+s4)  # session 4, most needed first, each part's files in $OUT as it ends
+  TURBSPH_TEST_DEVICE=cuda timeout 60 python -m pytest -q -x -p no:cacheprovider tests/test_kernels_neighbors.py tests/test_reorder_snapshot.py \
+    > "$OUT/cuda_tests.log" 2>&1; echo "cuda tests rc=$?"; tail -2 "$OUT/cuda_tests.log"
+  sw() {  # sw LIMIT NAME ARGS...: `turbsph bench speed` on cuda (in the current tree) into $OUT/NAME.json/.md
+    local lim=$1 name=$2; shift 2
+    timeout "$lim" python -m pipelines.cli bench speed --device cuda --loops host "$@" --json "$OUT/$name.json" --markdown "$OUT/$name.md" \
+      2>&1 | grep -v '^Module' | grep -E '^(conventional|method) ' ; echo "$name done"
+  }
+  sw 190 speed_sweep --sizes 24k,250k,1M,4M --profile --min-seconds 0.8
+  OLD=$T/old_tree; mkdir -p "$OLD" && tar -xzf .gpu/old_tree.tar.gz -C "$OLD"
+  (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 90 speed_sweep_old --sizes 24k,1M --profile --min-seconds 0.8)
+  sw 40 wcsph_1M --sizes 1M --variants conventional --set solver.method=wcsph --min-seconds 1
+  (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 40 wcsph_1M_old --sizes 1M --variants conventional --set solver.method=wcsph --min-seconds 1)
+  sw 50 speed_cells2 --sizes 24k,1M --profile --min-seconds 0.8 --set solver.grid_cells_per_support=2
+  J=$OUT/table1_10x.jsonl
+  b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional ;;
+s4b)  # after s4: the step-graph driver over whole runs (150 frames, both variants), sorting off at 10x, the stream pair
+  timeout 150 python - <<'PY' 2>&1 | grep -v '^Module' | tee "$OUT/step_graph_runs.txt"
+import time
+import numpy as np
+import warp as wp
+wp.config.quiet = True
+from solver.scene import CONVENTIONAL_OVERRIDES, load_scene
+from solver.simulation import Simulation, SimulationError
+for name, ov in (("method", []), ("conventional", list(CONVENTIONAL_OVERRIDES))):
+    sim = Simulation(load_scene("sample_scenes/dam_break.toml", ov), device="cuda", graph="step")
+    t0, done, err = time.perf_counter(), 0, None
+    try:
+        for done in range(1, 151):
+            sim.advance_frame()
+    except SimulationError as e:
+        err = str(e)
+    f = sim.frame()
+    print(f"{name}: graph={sim.use_graph} ({sim.graph_reason}) frames={done} steps={f.step} t={f.time:.3f} "
+          f"finite={bool(np.isfinite(f.positions).all())} wall={time.perf_counter() - t0:.1f}s error={err}")
+PY
+  J=$OUT/table1_10x_sort.jsonl
+  b 80 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --set solver.sort_every=0 --label dam240k_method_sort0
+  run stream_method 120 sample_scenes/stream.toml
+  run stream_conventional 100 sample_scenes/stream.toml $OFF
+  (cd "$R" && tar -czf "$OUT/stream_runs.tgz" *.log */run.json */timings.csv) ;;
 sweep|rest)
   timeout 330 python -m pipelines.cli bench speed --device cuda --sizes "${SIZES:-24k,250k,1M,4M}" --loops "${LOOPS:-graph,host}" --profile --min-seconds 1.5 \
     --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -45

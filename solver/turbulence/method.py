@@ -143,7 +143,7 @@ class TurbulenceMethod:
         sim, s = self.sim, self.sim.state
         sc = self.scales["small"]
         a = self.cfg.small.alpha
-        grid = sim.fluid_nb.grid.id
+        grid = sim.fluid_nb.grid.view
         im = sim.fluid_nb.use_images
         self._launch(ssv_filter_velocity, s.count, [grid, s.x, s.u, sim.params, im, self.filter_radius, a, self.u_bar, self.u_prime, self.tau])
         self._launch(ssv_vorticity, s.count, [s.x, self.tau, self.u_prime, s.rho, sim.fluid_nb.lists, sim.params, self.force_sgs, sc.computed])

@@ -17,6 +17,7 @@ Confinement (Eq. 6, Steinhoff & Underhill 1994):
 
 import warp as wp
 
+from ..cell_grid import CellGridView, row_range, row_span
 from ..kernels import cubic_grad_w, filter_s
 from ..model import SphParams
 from ..neighbors import NeighborList, image_active, image_offset, pair_vector
@@ -37,17 +38,20 @@ def sph_curl(
     ui = vel[i]
     w = wp.vec3(0.0)
     base = i * fluid.max_count
-    for k in range(fluid.count[i]):
-        j = fluid.index[base + k]
+    k = base
+    k_end = base + fluid.count[i]
+    while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
+        j = fluid.index[k]
         if j != i:
             g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
             w += (p.mass / rho[j]) * wp.cross(ui - vel[j], g)
+        k += 1
     omega[i] = w
 
 
 @wp.kernel
 def ssv_filter_velocity(
-    grid: wp.uint64,
+    grid: CellGridView,
     x: wp.array(dtype=wp.vec3),
     vel: wp.array(dtype=wp.vec3),
     p: SphParams,
@@ -66,6 +70,7 @@ def ssv_filter_velocity(
     i = wp.tid()
     xi = x[i]
     ui = vel[i]
+    ids = grid.ids
     acc = wp.vec3(0.0)
     # the filtered u u^T is symmetric: accumulate its diagonal and its upper triangle (xy, xz, yz)
     acc_diag = wp.vec3(0.0)
@@ -78,16 +83,23 @@ def ssv_filter_velocity(
     for s in range(shifts):
         if image_active(s, xi, filter_radius, p):
             q = xi + image_offset(s, p)
-            for j in wp.hash_grid_query(grid, q, filter_radius):
-                d = q - x[j]
-                r2 = wp.dot(d, d)
-                if r2 < r2_max:  # ~3/4 of the grid's candidates lie outside h_e: no velocity load, no weight for them
-                    sw = filter_s(r2, r2_max)
-                    uj = vel[j]
-                    acc += sw * uj
-                    acc_diag += sw * wp.cw_mul(uj, uj)
-                    acc_off += sw * wp.vec3(uj[0] * uj[1], uj[0] * uj[2], uj[1] * uj[2])
-                    ws += sw
+            span = row_span(grid, q, filter_radius)
+            for kz in range(span[2], span[3] + 1):
+                for ky in range(span[0], span[1] + 1):
+                    run = row_range(grid, q, r2_max, ky, kz)
+                    t = run[0]
+                    while t < run[1]:  # not range(): see build_neighbor_list
+                        j = ids[t]
+                        d = q - x[j]
+                        r2 = wp.dot(d, d)
+                        if r2 < r2_max:  # ~1/2 of the walk's candidates lie outside h_e: no velocity load for them
+                            sw = filter_s(r2, r2_max)
+                            uj = vel[j]
+                            acc += sw * uj
+                            acc_diag += sw * wp.cw_mul(uj, uj)
+                            acc_off += sw * wp.vec3(uj[0] * uj[1], uj[0] * uj[2], uj[1] * uj[2])
+                            ws += sw
+                        t += 1
     ub = ui
     uu = wp.outer(ui, ui)
     if ws > 0.0:
@@ -120,13 +132,16 @@ def ssv_vorticity(
     div = wp.vec3(0.0)
     curl = wp.vec3(0.0)
     base = i * fluid.max_count
-    for k in range(fluid.count[i]):
-        j = fluid.index[base + k]
+    k = base
+    k_end = base + fluid.count[i]
+    while k < k_end:
+        j = fluid.index[k]
         if j != i:
             g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
             vol = p.mass / rho[j]
             div += vol * ((tau[j] - ti) * g)
             curl += vol * wp.cross(upi - u_prime[j], g)
+        k += 1
     force_sgs[i] = div
     omega[i] = wp.length(div) * curl
 
@@ -154,12 +169,15 @@ def evolve_vorticity(
         xi = x[i]
         eps = 0.01 * p.support * p.support
         base = i * fluid.max_count
-        for k in range(fluid.count[i]):
-            j = fluid.index[base + k]
+        k = base
+        k_end = base + fluid.count[i]
+        while k < k_end:
+            j = fluid.index[k]
             if j != i:
                 d = pair_vector(xi, x[j], p)
                 g = cubic_grad_w(d, p.support)
                 lap += (2.0 * p.mass / rho[j] * wp.dot(d, g) / (wp.dot(d, d) + eps)) * (wi - carried_in[j])
+            k += 1
     relax = wp.min(source_rate * h, 1.0)
     w = wi + h * nu * lap + relax * (omega_computed[i] - wi)
     carried_out[i] = w * wp.exp(-attenuation * h)
@@ -182,11 +200,14 @@ def confinement_force(
     mi = wp.length(wi)
     eta = wp.vec3(0.0)
     base = i * fluid.max_count
-    for k in range(fluid.count[i]):
-        j = fluid.index[base + k]
+    k = base
+    k_end = base + fluid.count[i]
+    while k < k_end:
+        j = fluid.index[k]
         if j != i:
             g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
             eta += (p.mass / rho[j] * (wp.length(omega[j]) - mi)) * g
+        k += 1
     le = wp.length(eta)
     if le > 1.0e-12:
         accel[i] = accel[i] + strength * wp.cross(eta / le, wi)
