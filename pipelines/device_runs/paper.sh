@@ -84,7 +84,8 @@ s3b)  # session 3, one call, most needed first (each part leaves its files in $O
   J=$OUT/table1_10x.jsonl
   b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional_sort1
   b 80 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method_sort1
-  b 80 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --set solver.sort_every=0 --label dam240k_method_sort0
+  b 60 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --set solver.sort_every=0 --label dam240k_method_sort0
+  b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method_sort1
   timeout 200 python -m pipelines.cli bench speed --device cuda --sizes 24k,250k,1M,4M --loops host --profile --min-seconds 0.8 \
     --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -30
   timeout 45 python -m pipelines.cli bench speed --device cuda --sizes 24k --loops graph,host --min-seconds 0.5 \
@@ -106,7 +107,7 @@ s4)  # session 4, most needed first, each part's files in $OUT as it ends
   J=$OUT/table1_10x.jsonl
   b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional ;;
 s4b)  # after s4: the step-graph driver over whole runs (150 frames, both variants), sorting off at 10x, the stream pair
-  timeout 150 python - <<'PY' 2>&1 | grep -v '^Module' | tee "$OUT/step_graph_runs.txt"
+  timeout 60 python - <<'PY' 2>&1 | grep -v '^Module' | tee "$OUT/step_graph_runs.txt"
 import time
 import numpy as np
 import warp as wp
@@ -126,9 +127,10 @@ for name, ov in (("method", []), ("conventional", list(CONVENTIONAL_OVERRIDES)))
           f"finite={bool(np.isfinite(f.positions).all())} wall={time.perf_counter() - t0:.1f}s error={err}")
 PY
   J=$OUT/table1_10x_sort.jsonl
-  b 80 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --set solver.sort_every=0 --label dam240k_method_sort0
-  run stream_method 120 sample_scenes/stream.toml
-  run stream_conventional 100 sample_scenes/stream.toml $OFF
+  b 60 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --set solver.sort_every=0 --label dam240k_method_sort0
+  b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 --label dam240k_method_sort1
+  run stream_method 60 sample_scenes/stream.toml
+  run stream_conventional 50 sample_scenes/stream.toml $OFF
   (cd "$R" && tar -czf "$OUT/stream_runs.tgz" *.log */run.json */timings.csv) ;;
 sweep|rest)
   timeout 330 python -m pipelines.cli bench speed --device cuda --sizes "${SIZES:-24k,250k,1M,4M}" --loops "${LOOPS:-graph,host}" --profile --min-seconds 1.5 \
