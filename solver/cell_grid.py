@@ -14,7 +14,8 @@ visit 2.8x the rows, and were slower on the CPU (8.6, 24.6 ms); ``cells_per_radi
 open for the GPU, where scattered position loads, not row arithmetic, set the cost.
 
 Points outside the box are clamped into the edge cells, whose extent is taken to run on to infinity
-outward, so the walk stays exact for any position (periodic images, particles past an outflow face).
+outward, so the walk stays exact for any position (periodic images, particles past an outflow face),
+up to pairs at distance r within float rounding (where W and grad W are zero anyway).
 
 Build (once per step, never inside a captured CUDA graph, like ``HashGrid.build``): cell key per
 point, a stable radix sort of (key, index) pairs (so the order is deterministic), per-cell counts,
@@ -116,25 +117,31 @@ def count_cells(keys: wp.array(dtype=wp.int32), counts: wp.array(dtype=wp.int32)
     wp.atomic_add(counts, keys[wp.tid()], 1)
 
 
+MAX_CELLS = 1 << 30  # int32 cell keys and indices: stay well inside 2^31
+
+
 def cell_layout(lo, hi, radius: float, capacity: int, cells_per_radius: int = 1, max_cells: int | None = None):
     """(cell side, cells per axis) of a grid over the box [lo, hi]: side radius / cells_per_radius, grown by
-    1.25x until the cell count is at most ``max_cells`` (default max(64 capacity, 2^20))."""
+    1.25x until the cell count is at most ``max_cells`` (default max(64 capacity, 2^20), never above 2^30)."""
     lo = np.asarray(lo, dtype=np.float64)
     hi = np.maximum(np.asarray(hi, dtype=np.float64), lo)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and math.isfinite(radius) and radius > 0):
+        raise ValueError(f"cell grid needs a finite box and a positive radius, got lo={lo}, hi={hi}, radius={radius}")
     if max_cells is None:
         max_cells = max(64 * max(capacity, 1), 1 << 20)
+    max_cells = min(max_cells, MAX_CELLS)
     cell = float(radius) / cells_per_radius
     while True:
-        dims = np.floor((hi - lo) / cell).astype(np.int64) + 1
-        if int(np.prod(dims)) <= max_cells:
-            return cell, tuple(int(d) for d in dims)
+        dims = tuple(int(math.floor((h - l) / cell)) + 1 for l, h in zip(lo.tolist(), hi.tolist()))
+        if math.prod(dims) <= max_cells:  # Python ints: no wrap-around for huge boxes
+            return cell, dims
         cell *= 1.25
 
 
 def estimated_grid_bytes(lo, hi, radius: float, capacity: int, cells_per_radius: int = 1) -> int:
     """Device bytes of a CellGrid over [lo, hi] for ``capacity`` points (the memory pre-check)."""
     _, dims = cell_layout(lo, hi, radius, capacity, cells_per_radius)
-    return 4 * (2 * (int(np.prod(dims)) + 1) + 4 * max(capacity, 1))
+    return 4 * (2 * (math.prod(dims) + 1) + 4 * max(capacity, 1))
 
 
 class CellGrid:
@@ -147,7 +154,7 @@ class CellGrid:
     radius : float
         The largest query radius [m]; the cell side is ``radius / cells_per_radius``.
     capacity : int
-        Points the key arrays are first sized for (they grow on a larger build).
+        The most points a build may sort (the key arrays are allocated once).
     max_cells : int, optional
         Upper bound on the cell count; the cell side grows (coarser cells, still exact) to stay under it.
     """
@@ -158,30 +165,31 @@ class CellGrid:
         self.device = device
         self.cell = cell
         self.dims = dims
-        self.num_cells = int(np.prod(dims))
+        self.num_cells = math.prod(dims)
         self.count = 0
         self.first = wp.zeros(self.num_cells + 1, dtype=wp.int32, device=device)
         self.counts = wp.zeros(self.num_cells + 1, dtype=wp.int32, device=device)
-        self._key_bits = max(1, math.ceil(math.log2(self.num_cells + 1)))
+        self._key_bits = max(1, self.num_cells.bit_length())  # every key < num_cells < 2^bits
         self.view = CellGridView()
         self.view.first = self.first
         self.view.lo = wp.vec3(*lo.tolist())
         self.view.cell = cell
         self.view.inv_cell = 1.0 / cell
         self.view.dims = wp.vec3i(*self.dims)
-        self._allocate(max(capacity, 1))
-
-    def _allocate(self, capacity: int) -> None:
-        self.keys = wp.zeros(2 * capacity, dtype=wp.int32, device=self.device)
-        self.values = wp.zeros(2 * capacity, dtype=wp.int32, device=self.device)
+        self.capacity = max(capacity, 1)
+        self.keys = wp.zeros(2 * self.capacity, dtype=wp.int32, device=device)  # radix sort: 2n of each
+        self.values = wp.zeros(2 * self.capacity, dtype=wp.int32, device=device)
         self.view.ids = self.values
-        self.capacity = capacity
 
     def build(self, x: wp.array) -> None:
-        """Sort the points x (all of them) into their cells."""
+        """Sort the points x (all of them) into their cells.
+
+        The key arrays never grow here: a captured graph holds their addresses (through ``view``), so a
+        larger build is an error, not a reallocation.
+        """
         n = len(x)
         if n > self.capacity:
-            self._allocate(n)
+            raise ValueError(f"cell grid built for {self.capacity} points, asked to sort {n}")
         self.count = n
         if n == 0:
             self.first.zero_()

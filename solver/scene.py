@@ -233,7 +233,7 @@ class SolverSettings:
     )
     grid_cells_per_support: int = field(
         default=1,
-        metadata=_doc("cells per support radius H in the neighbour grid: 1 walks the fewest rows (fastest on the CPU), 2 or 3 load fewer candidates; results are the same"),
+        metadata=_doc("cells per support radius H in the neighbour grid: 1 walks the fewest rows (fastest on the CPU), 2 or 3 load fewer candidates; the same neighbours, float sums differ only in rounding (neighbour order)"),
     )
     wcsph: WCSPHSettings = field(default_factory=WCSPHSettings, metadata=_doc("WCSPH settings"))
     pcisph: PCISPHSettings = field(default_factory=PCISPHSettings, metadata=_doc("PCISPH settings"))

@@ -70,7 +70,8 @@ def estimated_bytes(capacity: int, boundary: int, scene: Scene) -> int:
     support = sf * scene.particles.spacing
     cells = scene.solver.grid_cells_per_support
     grids = estimated_grid_bytes(scene.domain.lo, scene.domain.hi, support, capacity, cells)  # fluid
-    grids += estimated_grid_bytes(scene.domain.lo, scene.domain.hi, support, boundary, cells)  # boundary (about the domain's box)
+    pad = (0.5 + WALL_LAYERS) * scene.particles.spacing  # the wall layers lie outside the domain
+    grids += estimated_grid_bytes([v - pad for v in scene.domain.lo], [v + pad for v in scene.domain.hi], support, boundary, cells)  # boundary
     boundary_bytes = boundary * (12 + 4 + 4 + list_capacity(sf, BOUNDARY_SELF_NEIGHBORS_AT_2D) * 4)
     return capacity * per + boundary_bytes + grids + 64 * 2**20  # + the instant kernels' hash grid, slack
 

@@ -99,17 +99,23 @@ def test_neighbor_lists_equal_brute_force(periodic):
     _brute_force_check(x, x, search.lists_numpy(len(x)), radius, lo, hi, periodic, rng)
 
 
-@pytest.mark.parametrize("radius_factor", [1.0, 2.0])
-def test_neighbors_outside_the_grid_box_and_at_twice_the_radius(radius_factor):
+@pytest.mark.parametrize("radius_factor,cells_per_radius,max_cells", [(1.0, 1, None), (2.0, 1, None), (1.0, 2, None), (2.0, 3, None), (1.0, 1, 50)])
+def test_neighbors_outside_the_grid_box_and_at_twice_the_radius(radius_factor, cells_per_radius, max_cells):
     """Points past the box (clamped into its edge cells) are still found, also by a query at 2x the grid's
-    radius on the shared grid (the SSV filter's h_e = 2H walk)."""
+    radius on the shared grid (the SSV filter's h_e = 2H walk), with finer cells, and with a grid
+    coarsened to at most 50 cells."""
+    from solver.cell_grid import CellGrid
+
     rng = np.random.default_rng(5)
     lo, hi = np.zeros(3), np.array([0.5, 0.4, 0.3])
     inside = rng.uniform(lo, hi, size=(2000, 3))
     outside = rng.uniform(lo - 0.15, hi + 0.15, size=(600, 3))  # about half of these lie past a face
     x = np.concatenate([inside, outside])
     radius = 0.05
-    grid_owner = NeighborSearch(capacity=len(x), max_neighbors=8, radius=radius, periodic=False, device=DEVICE, bounds=(lo, hi))
+    grid = CellGrid(lo, hi, radius, capacity=len(x), device=DEVICE, cells_per_radius=cells_per_radius, max_cells=max_cells)
+    if max_cells is not None:
+        assert grid.num_cells <= max_cells and grid.cell > radius
+    grid_owner = NeighborSearch(capacity=len(x), max_neighbors=8, radius=radius, periodic=False, device=DEVICE, grid=grid)
     search = NeighborSearch(capacity=len(x), max_neighbors=256, radius=radius_factor * radius, periodic=False, device=DEVICE,
                             grid=grid_owner.grid)
     xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=DEVICE)
@@ -141,3 +147,24 @@ def test_grid_sorts_points_by_cell_and_every_point_once():
     first = grid.first.numpy()
     assert first[0] == 0 and first[-1] == len(x)
     assert np.array_equal(np.diff(first), np.bincount(key, minlength=grid.num_cells))
+
+
+def test_non_finite_positions_neither_crash_the_walk_nor_hide_other_neighbours():
+    """A NaN or Inf point (the detector stops such a run) lands in a valid cell and is nobody's neighbour;
+    the finite points' lists are unchanged."""
+    rng = np.random.default_rng(11)
+    lo, hi = np.zeros(3), np.array([0.3, 0.3, 0.3])
+    x = rng.uniform(lo, hi, size=(800, 3))
+    x[10] = np.nan
+    x[20] = [np.inf, 0.1, 0.1]
+    x[30] = [0.1, -np.inf, 0.1]
+    radius = 0.05
+    search = NeighborSearch(capacity=len(x), max_neighbors=128, radius=radius, periodic=False, device=DEVICE, bounds=(lo, hi))
+    xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=DEVICE)
+    search.build_grid(xa)
+    search.query(xa, xa, len(x), _params(lo, hi, (False,) * 3))
+    got = search.lists_numpy(len(x))
+    finite = np.isfinite(x).all(axis=1)
+    for i in np.nonzero(finite)[0][::5]:
+        r = np.linalg.norm(np.where(finite[:, None], x[i] - x, np.inf), axis=1)
+        assert set(np.nonzero(r < radius - 1e-6)[0]) <= set(got[i]) <= set(np.nonzero(r < radius + 1e-6)[0])

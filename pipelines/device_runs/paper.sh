@@ -107,6 +107,8 @@ s4)  # session 4, most needed first, each part's files in $OUT as it ends
   J=$OUT/table1_10x.jsonl
   b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional ;;
 s4b)  # after s4: the step-graph driver over whole runs (150 frames, both variants), sorting off at 10x, the stream pair
+  TURBSPH_TEST_DEVICE=cuda timeout 60 python -m pytest -q -x -p no:cacheprovider tests/test_graph.py tests/test_turbulence.py \
+    > "$OUT/cuda_tests_s4b.log" 2>&1; echo "cuda tests rc=$?"; tail -2 "$OUT/cuda_tests_s4b.log"
   timeout 60 python - <<'PY' 2>&1 | grep -v '^Module' | tee "$OUT/step_graph_runs.txt"
 import time
 import numpy as np
@@ -118,8 +120,9 @@ for name, ov in (("method", []), ("conventional", list(CONVENTIONAL_OVERRIDES)))
     sim = Simulation(load_scene("sample_scenes/dam_break.toml", ov), device="cuda", graph="step")
     t0, done, err = time.perf_counter(), 0, None
     try:
-        for done in range(1, 151):
+        for _ in range(150):
             sim.advance_frame()
+            done += 1
     except SimulationError as e:
         err = str(e)
     f = sim.frame()
