@@ -48,12 +48,16 @@ def long_run(scene_path: str, *, steps: int, device: str, overrides=(), max_wall
         rho = f.point_data["density"].astype(np.float64)
         n = len(rho)
         dev = rho / rho0 - 1.0 if n else np.zeros(1)
+        peak = int(np.argmax(dev))
         records.append({
             "frame": frame_index, "time": sim.time, "steps": sim.stats.steps, "particles": n,
             "kinetic_energy": kinetic, "kinetic_energy_per_particle": kinetic / max(n, 1),
             "potential_energy": potential,
             "max_speed": float(np.linalg.norm(f.point_data["velocity"].astype(np.float64), axis=1).max()) if n else 0.0,
             "mean_density_deviation": float(dev.mean()), "max_density_deviation": float(dev.max()),
+            # where the largest compression is: particle id and position [m] (None without particles)
+            "max_density_id": int(f.point_data["id"][peak]) if n else None,
+            "max_density_position": [float(v) for v in f.positions[peak]] if n else None,
             "wall_seconds": time.perf_counter() - t0,
         })
 

@@ -62,6 +62,12 @@ def test_bench_long_run_records_every_frame(tmp_path):
     assert r["outcome"] == "completed" and r["steps"] >= 40
     assert len(r["records"]) == r["frames"] + 1 and r["records"][0]["steps"] == 0
     assert all(rec["kinetic_energy"] >= 0 and rec["particles"] == 3360 for rec in r["records"])
+    from solver.scene import load_scene
+
+    domain = load_scene(QUICK).domain
+    for rec in r["records"]:  # the largest compression is located: a particle id and a position in the tank
+        assert 0 <= rec["max_density_id"] < 3360
+        assert all(lo - 1e-3 <= v <= hi + 1e-3 for v, lo, hi in zip(rec["max_density_position"], domain.lo, domain.hi))
     assert (tmp_path / "long.png").stat().st_size > 10_000
 
 
