@@ -8,10 +8,11 @@ the rows the sphere reaches, each cut to the x-range of cells the sphere touches
 distance: two loads of ``first`` and one straight loop per row. Candidates per query: 140 instead of
 186 at r = H, 553 instead of 761 at r = 2H (24k dam break, cells of side H).
 
-Measured on the 2-vCPU VM (24k dam break at rest, counting-only queries): 2.8 ms instead of 8.3 ms at
-r = H, 6.3 instead of 21.5 ms at r = 2H. Cells of side H/2 halve the candidates again (73, 377) but
-visit 2.8x the rows, and were slower on the CPU (8.6, 24.6 ms); ``cells_per_radius`` keeps the choice
-open for the GPU, where scattered position loads, not row arithmetic, set the cost.
+Measured on the 2-vCPU VM (24k dam break after 2 frames, each pass timed alone, against the tree
+before this grid): the neighbour query 23.5 -> 19.3 ms, the SSV pass 118 -> 92 ms; on an H100 at 1M
+the neighbour pass 1.73 -> 1.22 ms and SSV 8.9 -> 5.0 ms (docs/performance.md, Finding 7). Cells of
+side H/2 halve the candidates again (73, 377) but walk 2.8x the rows: slower on the CPU (query 19 -> 26
+ms, SSV 90 -> 110 ms) and within noise on the H100; ``cells_per_radius`` keeps the choice open.
 
 Points outside the box are clamped into the edge cells, whose extent is taken to run on to infinity
 outward, so the walk stays exact for any position (periodic images, particles past an outflow face),
@@ -22,7 +23,7 @@ point, a stable radix sort of (key, index) pairs (so the order is deterministic)
 and an exclusive scan into ``first`` (C + 1 entries, ``first[C] = n``).
 
 Walk loops are ``while`` loops: Warp's CPU code for ``for t in range(a, b)`` with run-time bounds was
-about 3x slower in these kernels.
+slower (the density kernel over the neighbour lists, timed alone: 4.7 ms with range(), 3.8 ms with while).
 """
 
 from __future__ import annotations

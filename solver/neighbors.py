@@ -102,7 +102,7 @@ def build_neighbor_list(
                 for ky in range(span[0], span[1] + 1):
                     run = row_range(grid, q, r2, ky, kz)
                     t = run[0]
-                    while t < run[1]:  # a while loop: Warp's CPU code for a dynamic range() is ~3x slower here
+                    while t < run[1]:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
                         j = ids[t]
                         d = q - source_x[j]
                         if wp.dot(d, d) < r2:
