@@ -72,7 +72,6 @@ def drift(
     accel_prev: wp.array(dtype=wp.vec3),
     dt: wp.array(dtype=float),
     p: SphParams,
-    max_speed: wp.array(dtype=float),
     flags: wp.array(dtype=wp.int32),
     sim_time: wp.array(dtype=wp.float64),
     step_count: wp.array(dtype=wp.int64),
@@ -91,7 +90,6 @@ def drift(
         wp.atomic_add(flags, FLAG_NONFINITE, 1)
         wp.atomic_max(flags, FLAG_BAD_PARTICLE, i)
     else:
-        wp.atomic_max(max_speed, 0, s)
         out = bool(False)
         leaving = bool(False)  # past an open (outflow) face: it is on its way out, whatever the other axes say
         for a in range(3):

@@ -39,9 +39,8 @@ def compute_accelerations(
     p: SphParams,
     terms: int,
     accel: wp.array(dtype=wp.vec3),
-    max_accel: wp.array(dtype=float),
 ):
-    """a_i = the sum of the terms selected by the bit mask (TERM_PRESSURE | TERM_VISCOSITY | TERM_GRAVITY); records max |a|."""
+    """a_i = the sum of the terms selected by the bit mask (TERM_PRESSURE | TERM_VISCOSITY | TERM_GRAVITY)."""
     i = wp.tid()
     include_pressure = terms & TERM_PRESSURE
     include_viscosity = terms & TERM_VISCOSITY
@@ -88,7 +87,6 @@ def compute_accelerations(
             a += (p.boundary_viscosity_coeff * bpsi[b] / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
         k += 1
     accel[i] = a
-    wp.atomic_max(max_accel, 0, wp.length(a))
 
 
 @wp.kernel

@@ -40,6 +40,7 @@ from .forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY, compute_acceler
 from .frame import Frame, PendingFrame
 from .model import WALL_LAYERS, Model, expected_max_speed
 from .neighbors import BOUNDARY_SELF_NEIGHBORS_AT_2D, NeighborSearch, list_capacity
+from .reductions import launch_compression_stats, launch_max_length
 from .pressure.pcisph import add_arrays, correct_pressure, pcisph_loop_continue, pcisph_loop_start, predict_positions
 from .pressure.wcsph import tait_params, tait_pressure
 from .scene import Scene
@@ -452,16 +453,18 @@ class Simulation:
         self._launch(
             compute_accelerations,
             s.count,
-            [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.terms_full, s.accel, s.max_accel],
+            [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.terms_full, s.accel],
         )
+        launch_max_length(s.accel, s.count, s.max_accel, self.device)
 
     def _forces_nonpressure(self):
         s = self.state
         self._launch(
             compute_accelerations,
             s.count,
-            [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.terms_nonpressure, self.accel_np, s.max_accel],
+            [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.terms_nonpressure, self.accel_np],
         )
+        launch_max_length(self.accel_np, s.count, s.max_accel, self.device)
 
     def _pcisph_solve(self):
         s, n = self.state, self.state.count
@@ -492,8 +495,9 @@ class Simulation:
         self._launch(
             correct_pressure,
             n,
-            [self.x_pred, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure, self.error_stats],
+            [self.x_pred, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure],
         )
+        launch_compression_stats(self.rho_pred, n, self.model.rest_density, self.error_stats, self.device)
         self._launch(pressure_accelerations, n, [s.x, self.rho_pred, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.accel_p])
 
     def _pcisph_iteration(self):
@@ -523,7 +527,8 @@ class Simulation:
 
     def _drift(self):
         s = self.state
-        self._launch(drift, s.count, [s.x, s.v_half, s.accel, s.accel_prev, s.dt, self.params, s.max_speed, s.flags, s.sim_time, s.step_count, s.frame_end, s.last_step])
+        self._launch(drift, s.count, [s.x, s.v_half, s.accel, s.accel_prev, s.dt, self.params, s.flags, s.sim_time, s.step_count, s.frame_end, s.last_step])
+        launch_max_length(s.v_half, s.count, s.max_speed, self.device)  # the next step's CFL speed
 
     def _shift(self):
         s = self.state

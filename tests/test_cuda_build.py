@@ -19,6 +19,7 @@ MODULES = [
     "solver.pressure.pcisph",
     "solver.emitter",
     "solver.reorder",
+    "solver.reductions",
     "solver.turbulence.hermite",
     "solver.turbulence.vorticity",
     "solver.turbulence.instant_kernels",

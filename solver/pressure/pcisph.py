@@ -43,9 +43,12 @@ def correct_pressure(
     clamp_negative: int,
     rho_pred: wp.array(dtype=float),
     pressure: wp.array(dtype=float),
-    error_stats: wp.array(dtype=float),
 ):
-    """rho*, then p += delta (rho* - rho0); accumulates [sum max(err,0)/rho0, max err/rho0]."""
+    """rho*, then p += delta (rho* - rho0).
+
+    The convergence measure over rho* is a separate reduction (solver/reductions.py
+    ``compression_stats``): one atomic per particle here serialised on one address.
+    """
     i = wp.tid()
     rho = density_at(i, x_pred[i], x_pred, fluid, bx, bpsi, bnd, p)
     rho_pred[i] = wp.max(rho, 0.5 * p.rest_density)
@@ -55,9 +58,6 @@ def correct_pressure(
     if clamp_negative != 0:
         pr = wp.max(pr, 0.0)
     pressure[i] = pr
-    rel = wp.max(err, 0.0) / p.rest_density
-    wp.atomic_add(error_stats, 0, rel)
-    wp.atomic_max(error_stats, 1, rel)
 
 
 @wp.kernel

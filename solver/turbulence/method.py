@@ -69,7 +69,6 @@ class TurbulenceMethod:
         if not self.active:
             return
         self.accel_ext = wp.zeros(cap, dtype=wp.vec3, device=dev)
-        self.scratch_max = wp.zeros(1, dtype=float, device=dev)
         if "small" in self.scales:
             self.u_bar = wp.zeros(cap, dtype=wp.vec3, device=dev)
             self.u_prime = wp.zeros(cap, dtype=wp.vec3, device=dev)
@@ -118,7 +117,7 @@ class TurbulenceMethod:
         self._launch(
             compute_accelerations,
             s.count,
-            [s.x, s.u, s.rho, s.pressure, sim.fluid_nb.lists, sim.bx, sim.bpsi, sim.bnd_nb.lists, sim.params, 2, self.accel_ext, self.scratch_max],
+            [s.x, s.u, s.rho, s.pressure, sim.fluid_nb.lists, sim.bx, sim.bpsi, sim.bnd_nb.lists, sim.params, 2, self.accel_ext],
         )
 
     def _evolve_and_confine(self, scale: _Scale):
