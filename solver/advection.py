@@ -184,12 +184,11 @@ def particle_shift(
     i = wp.tid()
     xi = x[i]
     g = wp.vec3(0.0)
-    base = i * fluid.max_count
     vol = p.mass / p.rest_density
-    k = base
-    k_end = base + fluid.count[i]
+    k = int(0)
+    k_end = fluid.count[i]
     while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
-        j = fluid.index[k]
+        j = fluid.index[i, k]
         if j != i:
             d = pair_vector(xi, x[j], p)
             fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref

@@ -20,18 +20,16 @@ def density_at(
 ) -> float:
     """rho_i = m sum_j W(x_i - x_j) + sum_b psi_b W(x_i - x_b), at (possibly predicted) positions."""
     rho = float(0.0)
-    base = i * fluid.max_count
-    k = base
-    k_end = base + fluid.count[i]
+    k = int(0)
+    k_end = fluid.count[i]
     while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
-        j = fluid.index[k]
+        j = fluid.index[i, k]
         rho += p.mass * cubic_w(wp.length(pair_vector(xi, x[j], p)), p.support)
         k += 1
-    bbase = i * bnd.max_count
-    k = bbase
-    k_end = bbase + bnd.count[i]
+    k = int(0)
+    k_end = bnd.count[i]
     while k < k_end:
-        b = bnd.index[k]
+        b = bnd.index[i, k]
         rho += bpsi[b] * cubic_w(wp.length(pair_vector(xi, bx[b], p)), p.support)
         k += 1
     return rho
@@ -61,11 +59,10 @@ def compute_boundary_psi(
     """Akinci et al. 2012: psi_b = rho0 / sum_k W(x_b - x_k) over boundary neighbours k (self included)."""
     b = wp.tid()
     s = float(0.0)
-    base = b * bnd_self.max_count
-    k = base
-    k_end = base + bnd_self.count[b]
+    k = int(0)
+    k_end = bnd_self.count[b]
     while k < k_end:
-        j = bnd_self.index[k]
+        j = bnd_self.index[b, k]
         s += cubic_w(wp.length(pair_vector(bx[b], bx[j], p)), p.support)
         k += 1
     bpsi[b] = p.boundary_psi_scale * p.rest_density / s

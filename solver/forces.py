@@ -55,11 +55,10 @@ def compute_accelerations(
     a = wp.vec3(0.0)
     if (terms & TERM_GRAVITY) != 0:
         a = p.gravity
-    base = i * fluid.max_count
-    k = base
-    k_end = base + fluid.count[i]
+    k = int(0)
+    k_end = fluid.count[i]
     while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
-        j = fluid.index[k]
+        j = fluid.index[i, k]
         if j != i:
             d = pair_vector(xi, x[j], p)
             g = cubic_grad_w(d, p.support)
@@ -74,11 +73,10 @@ def compute_accelerations(
             if include_viscosity != 0 and p.viscosity_coeff > 0.0:
                 a += (p.viscosity_coeff * p.mass / rho[j] * wp.dot(ui - u[j], d) / (wp.dot(d, d) + eps)) * g
         k += 1
-    bbase = i * bnd.max_count
-    k = bbase
-    k_end = bbase + bnd.count[i]
+    k = int(0)
+    k_end = bnd.count[i]
     while k < k_end:
-        b = bnd.index[k]
+        b = bnd.index[i, k]
         d = pair_vector(xi, bx[b], p)
         g = cubic_grad_w(d, p.support)
         if include_pressure != 0:
@@ -107,20 +105,18 @@ def pressure_accelerations(
     rhoi = rho[i]
     pi_term = pressure[i] / (rhoi * rhoi)
     a = wp.vec3(0.0)
-    base = i * fluid.max_count
-    k = base
-    k_end = base + fluid.count[i]
+    k = int(0)
+    k_end = fluid.count[i]
     while k < k_end:
-        j = fluid.index[k]
+        j = fluid.index[i, k]
         if j != i:
             rhoj = rho[j]
             a -= p.mass * (pi_term + pressure[j] / (rhoj * rhoj)) * cubic_grad_w(pair_vector(xi, x[j], p), p.support)
         k += 1
-    bbase = i * bnd.max_count
-    k = bbase
-    k_end = bbase + bnd.count[i]
+    k = int(0)
+    k_end = bnd.count[i]
     while k < k_end:
-        b = bnd.index[k]
+        b = bnd.index[i, k]
         a -= bpsi[b] * pi_term * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
         k += 1
     accel_p[i] = a

@@ -19,11 +19,38 @@ from .model import SphParams
 
 @wp.struct
 class NeighborList:
-    """Neighbours of n query points: ``index[i * max_count + k]`` for k < ``count[i]``."""
+    """Neighbours of n query points: ``index[i, k]`` for k < ``count[i]``.
+
+    ``index`` has shape (n, max_count) in either memory layout (:func:`allocate_index`):
+    particle-major (a particle's neighbours contiguous; the CPU) or slot-major (slot k of 32
+    consecutive particles contiguous, so a GPU warp reading ``index[i, k]`` makes one coalesced
+    load instead of 32 scattered ones; CUDA). Kernels index it the same way in both.
+    """
 
     count: wp.array(dtype=wp.int32)
-    index: wp.array(dtype=wp.int32)
+    index: wp.array2d(dtype=wp.int32)
     max_count: wp.int32
+
+
+LAYOUTS = ("particle-major", "slot-major")
+
+
+def default_layout(device) -> str:
+    """Slot-major on CUDA (coalesced warp loads), particle-major on the CPU (one thread walks one row)."""
+    return "slot-major" if wp.get_device(device).is_cuda else "particle-major"
+
+
+def allocate_index(n: int, max_count: int, layout: str, device) -> wp.array:
+    """An (n, max_count) int32 index array in ``layout`` (a transposed view for slot-major).
+
+    Two-dimensional, so n x max_count may exceed 2^31 entries' worth of flat int32 offsets
+    (Warp computes a 2-D element's byte offset in 64 bits).
+    """
+    if layout == "particle-major":
+        return wp.zeros((n, max_count), dtype=wp.int32, device=device)
+    if layout == "slot-major":
+        return wp.zeros((max_count, n), dtype=wp.int32, device=device).transpose()
+    raise ValueError(f"neighbour-list layout must be one of {LAYOUTS}, not {layout!r}")
 
 
 @wp.func
@@ -90,7 +117,6 @@ def build_neighbor_list(
     ids = grid.ids
     r2 = radius * radius
     n = int(0)
-    base = i * out.max_count
     shifts = int(1)
     if use_images != 0:
         shifts = 27
@@ -107,7 +133,7 @@ def build_neighbor_list(
                         d = q - source_x[j]
                         if wp.dot(d, d) < r2:
                             if n < out.max_count:
-                                out.index[base + n] = j
+                                out.index[i, n] = j
                             n += 1
                         t += 1
     if n > out.max_count:
@@ -147,10 +173,13 @@ class NeighborSearch:
         Grid cells per ``radius`` (solver/cell_grid.py).
     grid : CellGrid, optional
         Share another search's grid instead of allocating one.
+    layout : str, optional
+        Memory layout of the lists (:data:`LAYOUTS`); default :func:`default_layout` of the device.
     """
 
     def __init__(self, *, capacity: int, max_neighbors: int, radius: float, periodic: bool, device, bounds=None,
-                 source_capacity: int | None = None, cells_per_radius: int = 1, grid: CellGrid | None = None):
+                 source_capacity: int | None = None, cells_per_radius: int = 1, grid: CellGrid | None = None,
+                 layout: str | None = None):
         self.radius = float(radius)
         self.use_images = 1 if periodic else 0
         self.device = device
@@ -162,7 +191,8 @@ class NeighborSearch:
         self.grid = grid
         self.lists = NeighborList()
         self.lists.count = wp.zeros(max(capacity, 1), dtype=wp.int32, device=device)
-        self.lists.index = wp.zeros(max(capacity, 1) * max_neighbors, dtype=wp.int32, device=device)
+        self.layout = layout or default_layout(device)
+        self.lists.index = allocate_index(max(capacity, 1), max_neighbors, self.layout, device)
         self.lists.max_count = max_neighbors
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
 
@@ -180,5 +210,5 @@ class NeighborSearch:
     def lists_numpy(self, n: int) -> list[np.ndarray]:
         """Host copy of the lists (tests and diagnostics only)."""
         count = self.lists.count.numpy()[:n]
-        index = self.lists.index.numpy().reshape(-1, self.lists.max_count)
+        index = self.lists.index.numpy()
         return [np.sort(index[i, : count[i]]) for i in range(n)]

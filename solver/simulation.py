@@ -167,9 +167,15 @@ class Simulation:
         Default: the host loop everywhere (the graph levels are opt-in until
         the step level is verified on a GPU; docs/performance.md). Scenes with
         emitters always use the host loop (emission is scheduled on the host).
+    neighbor_layout : str, optional
+        Memory layout of the neighbour lists, 'particle-major' or 'slot-major'
+        (solver/neighbors.py); default: slot-major on CUDA, particle-major on
+        the CPU. Both give the same neighbours in the same order, so the same
+        frames; the choice is speed only.
     """
 
-    def __init__(self, scene: Scene, *, device: Optional[str] = None, profile: bool = False, graph: Union[bool, str, None] = None):
+    def __init__(self, scene: Scene, *, device: Optional[str] = None, profile: bool = False, graph: Union[bool, str, None] = None,
+                 neighbor_layout: Optional[str] = None):
         wp.init()
         self.scene = scene
         self.device = wp.get_device(device or default_device())
@@ -202,14 +208,14 @@ class Simulation:
         domain = (scene.domain.lo, scene.domain.hi)
         cells = scene.solver.grid_cells_per_support
         self.fluid_nb = NeighborSearch(capacity=n, max_neighbors=max_nb, radius=self.model.support, periodic=periodic, device=self.device,
-                                       bounds=domain, cells_per_radius=cells)
+                                       bounds=domain, cells_per_radius=cells, layout=neighbor_layout)
         self.has_boundary = len(self.boundary_x) > 0
         nb = max(len(self.boundary_x), 1)
         self.bx = wp.array(self.boundary_x.astype(np.float32) if self.has_boundary else np.zeros((1, 3), np.float32), dtype=wp.vec3, device=self.device)
         self.bpsi = wp.zeros(nb, dtype=float, device=self.device)
         bnd_bounds = (self.boundary_x.min(axis=0), self.boundary_x.max(axis=0)) if self.has_boundary else domain
         self.bnd_nb = NeighborSearch(capacity=n, max_neighbors=max_nb, radius=self.model.support, periodic=periodic, device=self.device,
-                                     bounds=bnd_bounds, source_capacity=nb, cells_per_radius=cells)
+                                     bounds=bnd_bounds, source_capacity=nb, cells_per_radius=cells, layout=neighbor_layout)
         if self.has_boundary:
             self._init_boundary_psi(periodic)
         else:
@@ -382,6 +388,7 @@ class Simulation:
             periodic=periodic,
             device=self.device,
             grid=self.bnd_nb.grid,
+            layout=self.bnd_nb.layout,
         )
         self_search.query(self.bx, self.bx, nb, self.params)
         wp.launch(compute_boundary_psi, dim=nb, inputs=[self.bx, self_search.lists, self.params, self.bpsi], device=self.device)

@@ -45,6 +45,23 @@ def test_graph_frames_equal_host_loop_frames(overrides):
         assert np.abs(graph.positions - host.positions).max() < 2e-3  # m, after 0.16 s of a collapsing column
 
 
+def test_slot_major_lists_give_the_particle_major_frames():
+    """The neighbour-list layout is speed only: same neighbours in the same order, so the same frames."""
+    frames = []
+    for layout in ("particle-major", "slot-major"):
+        sim = Simulation(load_scene(SCENES / "quick.toml", METHOD), device=DEVICE, neighbor_layout=layout)
+        assert sim.fluid_nb.layout == sim.bnd_nb.layout == layout
+        for _ in range(2):
+            sim.advance_frame()
+        frames.append(sim.frame())
+    if EXACT:
+        assert np.array_equal(frames[0].positions, frames[1].positions)
+        for key in frames[0].point_data:
+            assert np.array_equal(frames[0].point_data[key], frames[1].point_data[key]), key
+    else:
+        assert np.abs(frames[0].positions - frames[1].positions).max() < 1e-3
+
+
 def test_graph_run_steps_equal_host_steps():
     sims = []
     for graph in (False, True):

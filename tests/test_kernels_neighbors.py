@@ -85,13 +85,17 @@ def _brute_force_check(x_src, x_query, got, radius, lo, hi, periodic, rng, sampl
         assert set(sure) <= set(got[i]) <= set(maybe), f"query {i} at {x_query[i]}"
 
 
+@pytest.mark.parametrize("layout", ["particle-major", "slot-major"])
 @pytest.mark.parametrize("periodic", [(False, False, False), (True, False, True)])
-def test_neighbor_lists_equal_brute_force(periodic):
+def test_neighbor_lists_equal_brute_force(periodic, layout):
     rng = np.random.default_rng(2)
     lo, hi = np.zeros(3), np.array([1.0, 0.6, 0.3])
     x = rng.uniform(lo, hi, size=(3000, 3))
     radius = 0.06
-    search = NeighborSearch(capacity=len(x), max_neighbors=128, radius=radius, periodic=any(periodic), device=DEVICE, bounds=(lo, hi))
+    search = NeighborSearch(capacity=len(x), max_neighbors=128, radius=radius, periodic=any(periodic), device=DEVICE, bounds=(lo, hi),
+                            layout=layout)
+    assert search.lists.index.shape == (len(x), 128)
+    assert search.lists.index.strides == ((4, 4 * len(x)) if layout == "slot-major" else (4 * 128, 4))
     xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=DEVICE)
     search.build_grid(xa)
     search.query(xa, xa, len(x), _params(lo, hi, periodic))

@@ -37,11 +37,10 @@ def sph_curl(
     xi = x[i]
     ui = vel[i]
     w = wp.vec3(0.0)
-    base = i * fluid.max_count
-    k = base
-    k_end = base + fluid.count[i]
+    k = int(0)
+    k_end = fluid.count[i]
     while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
-        j = fluid.index[k]
+        j = fluid.index[i, k]
         if j != i:
             g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
             w += (p.mass / rho[j]) * wp.cross(ui - vel[j], g)
@@ -131,11 +130,10 @@ def ssv_vorticity(
     upi = u_prime[i]
     div = wp.vec3(0.0)
     curl = wp.vec3(0.0)
-    base = i * fluid.max_count
-    k = base
-    k_end = base + fluid.count[i]
+    k = int(0)
+    k_end = fluid.count[i]
     while k < k_end:
-        j = fluid.index[k]
+        j = fluid.index[i, k]
         if j != i:
             g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
             vol = p.mass / rho[j]
@@ -168,11 +166,10 @@ def evolve_vorticity(
     if nu > 0.0:
         xi = x[i]
         eps = 0.01 * p.support * p.support
-        base = i * fluid.max_count
-        k = base
-        k_end = base + fluid.count[i]
+        k = int(0)
+        k_end = fluid.count[i]
         while k < k_end:
-            j = fluid.index[k]
+            j = fluid.index[i, k]
             if j != i:
                 d = pair_vector(xi, x[j], p)
                 g = cubic_grad_w(d, p.support)
@@ -199,11 +196,10 @@ def confinement_force(
     wi = omega[i]
     mi = wp.length(wi)
     eta = wp.vec3(0.0)
-    base = i * fluid.max_count
-    k = base
-    k_end = base + fluid.count[i]
+    k = int(0)
+    k_end = fluid.count[i]
     while k < k_end:
-        j = fluid.index[k]
+        j = fluid.index[i, k]
         if j != i:
             g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
             eta += (p.mass / rho[j] * (wp.length(omega[j]) - mi)) * g
