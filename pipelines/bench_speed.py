@@ -144,7 +144,8 @@ def time_steps(sim, *, warmup_steps: int, batch: int, min_seconds: float) -> tup
 
 
 def measure_size(scene_path: str, *, target: int, variant: str, device: str, warmup_steps: int, batch: int,
-                 min_seconds: float, profile: bool, overrides=(), graph=None, settle_frames: int = 0) -> dict:
+                 min_seconds: float, profile: bool, overrides=(), graph=None, settle_frames: int = 0,
+                 neighbor_layout: str | None = None) -> dict:
     """One row of the sweep: the scene at ``target`` particles, conventional or the full method.
 
     ``settle_frames``: whole frames run first (cell sorting, kernel regeneration included), so that the
@@ -163,7 +164,7 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
     pooled = dev.is_cuda and wp.is_mempool_enabled(dev)
     before = wp.get_mempool_used_mem_current(dev) if pooled else 0
     t0 = time.perf_counter()
-    sim = Simulation(scene, device=device, graph=graph)
+    sim = Simulation(scene, device=device, graph=graph, neighbor_layout=neighbor_layout)
     setup_s = time.perf_counter() - t0
     for _ in range(settle_frames):
         sim.advance_frame()
@@ -190,6 +191,7 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
         "graph": sim.use_graph,
         "settle_frames": settle_frames,
         "sort_every": scene.solver.sort_every,
+        "neighbor_layout": sim.fluid_nb.layout,
         "simulated_seconds": sim.time,
     }
     if profile:
@@ -279,6 +281,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--profile", action="store_true", help="also time each pass and the frame snapshot")
     ap.add_argument("--settle-frames", type=int, default=0, help="whole frames to run before timing, so the flow has mixed (default 0: the lattice start)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="extra scene override, e.g. solver.method=wcsph")
+    ap.add_argument("--neighbor-layout", choices=("auto", "particle-major", "slot-major"), default="auto",
+                    help="memory layout of the neighbour lists (default auto: slot-major on CUDA, particle-major on the CPU)")
     ap.add_argument("--json", help="write the rows here (JSON)")
     ap.add_argument("--markdown", help="write the table here (Markdown)")
 
@@ -316,7 +320,8 @@ def run_sweep(args) -> int:
             try:
                 r = measure_size(args.scene, target=target, variant=variant, device=device, warmup_steps=args.warmup_steps, batch=args.batch,
                                  min_seconds=args.min_seconds, profile=args.profile and loop != "graph", overrides=args.overrides, graph=graph,
-                                 settle_frames=args.settle_frames)
+                                 settle_frames=args.settle_frames,
+                                 neighbor_layout=None if args.neighbor_layout == "auto" else args.neighbor_layout)
             except (SimulationError, MemoryError, SceneError) as err:  # one size failing keeps the sweep going, and says why
                 print(f"{variant:12s} {target:>10,} particles  failed: {err}", file=sys.stderr, flush=True)
                 rows.append({"variant": variant, "target": target, "error": str(err)})

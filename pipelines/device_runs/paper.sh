@@ -9,6 +9,10 @@
 #   bash pipelines/device_runs/paper.sh s4       # session 4: the cell grid before/after (old tree from .gpu/old_tree.tar.gz, same
 #                                                # card, same call), sweep 24k..4M, plain WCSPH 1M, 10x dam conventional
 #   bash pipelines/device_runs/paper.sh s4b      # whole dam-break runs on step graphs; the 10x dam unsorted; Table 1's stream pair
+#   bash pipelines/device_runs/paper.sh s5a      # session 5: strided reductions + slot-major lists before/after (old tree
+#                                                # .gpu/old_tree.tar.gz rerun in the same call): 24k and 1M profiled, WCSPH 1M
+#   bash pipelines/device_runs/paper.sh s5b      # = s4b on the session-5 tree (step graphs over whole runs, sorting, stream pair)
+#   bash pipelines/device_runs/paper.sh s5c      # 250k and 4M profiled, then the largest dam break with the method (direct probe)
 #   LONG_TWO=1 LONG_WALL=540 ... long            # only the method's dam break and stream
 # Needs warp (.gpu/warp_device.sh) and the minimal VTK (.gpu/vtk_min.tar.xz: vtkCommonCore/DataModel/IOXML of the
 # vtk 9.7.2 cp312 wheel, the modules the frame writer imports). Results land in $OUT (8 files at most).
@@ -33,6 +37,11 @@ run() {  # run NAME LIMIT_S ARGS...: `turbsph run` on cuda into $R/NAME
 }
 b() {  # b LIMIT_S SCENE ARGS...: whole frames, no output (python -m pipelines.bench_speed), one JSON line into $J
   timeout "$1" python -m pipelines.bench_speed "${@:2}" --device cuda --json "$J" 2>&1 | grep -v '^Module' | tail -1
+}
+sw() {  # sw LIMIT NAME ARGS...: `turbsph bench speed` on cuda (in the current tree) into $OUT/NAME.json/.md (later --loops wins)
+  local lim=$1 name=$2; shift 2
+  timeout "$lim" python -m pipelines.cli bench speed --device cuda --loops host "$@" --json "$OUT/$name.json" --markdown "$OUT/$name.md" \
+    2>&1 | grep -v '^Module' | grep -E '^(conventional|method) ' ; echo "$name done"
 }
 pick() {  # pick NAME FRAMES...: the run's records and the named frames, as a file list relative to $R
   local name=$1; shift
@@ -93,11 +102,6 @@ s3b)  # session 3, one call, most needed first (each part leaves its files in $O
 s4)  # session 4, most needed first, each part's files in $OUT as it ends
   TURBSPH_TEST_DEVICE=cuda timeout 60 python -m pytest -q -x -p no:cacheprovider tests/test_kernels_neighbors.py tests/test_reorder_snapshot.py \
     > "$OUT/cuda_tests.log" 2>&1; echo "cuda tests rc=$?"; tail -2 "$OUT/cuda_tests.log"
-  sw() {  # sw LIMIT NAME ARGS...: `turbsph bench speed` on cuda (in the current tree) into $OUT/NAME.json/.md
-    local lim=$1 name=$2; shift 2
-    timeout "$lim" python -m pipelines.cli bench speed --device cuda --loops host "$@" --json "$OUT/$name.json" --markdown "$OUT/$name.md" \
-      2>&1 | grep -v '^Module' | grep -E '^(conventional|method) ' ; echo "$name done"
-  }
   sw 190 speed_sweep --sizes 24k,250k,1M,4M --profile --min-seconds 0.8
   OLD=$T/old_tree; mkdir -p "$OLD" && tar -xzf .gpu/old_tree.tar.gz -C "$OLD"
   (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 90 speed_sweep_old --sizes 24k,1M --profile --min-seconds 0.8)
@@ -106,7 +110,36 @@ s4)  # session 4, most needed first, each part's files in $OUT as it ends
   sw 50 speed_cells2 --sizes 24k,1M --profile --min-seconds 0.8 --set solver.grid_cells_per_support=2
   J=$OUT/table1_10x.jsonl
   b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional ;;
-s4b)  # after s4: the step-graph driver over whole runs (150 frames, both variants), sorting off at 10x, the stream pair
+s5a)  # session 5, before/after in one call: the old tree first (compiles its own modules), then the new
+  OLD=$T/old_tree; mkdir -p "$OLD" && tar -xzf .gpu/old_tree.tar.gz -C "$OLD"
+  TURBSPH_TEST_DEVICE=cuda timeout 150 python -m pytest -q -x -p no:cacheprovider tests/test_reductions.py tests/test_kernels_neighbors.py \
+    tests/test_graph.py tests/test_turbulence.py > "$OUT/cuda_tests_s5.log" 2>&1; echo "cuda tests rc=$?"; tail -2 "$OUT/cuda_tests_s5.log"
+  sw 80 speed_new --sizes 24k,1M --profile --min-seconds 0.8
+  (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 110 speed_old --sizes 24k,1M --profile --min-seconds 0.8)
+  sw 40 speed_new_unprofiled --sizes 24k,1M --min-seconds 1
+  (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 40 speed_old_unprofiled --sizes 24k,1M --min-seconds 1)
+  sw 30 wcsph_1M_new --sizes 1M --variants conventional --set solver.method=wcsph --min-seconds 1
+  (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 30 wcsph_1M_old --sizes 1M --variants conventional --set solver.method=wcsph --min-seconds 1)
+  sw 30 speed_24k_graph --sizes 24k --loops graph,host --min-seconds 0.8
+  sw 30 particle_major_1M --sizes 1M --min-seconds 1 --neighbor-layout particle-major ;;
+s5c)  # 250k and 4M profiled; the largest dam break with the full method that 85 % of the card holds (measured B/particle)
+  sw 120 speed_250k_4M --sizes 250k,4M --profile --min-seconds 0.8
+  LARGEST=${LARGEST:-$(python - "$OUT/speed_250k_4M.json" <<'PY' 2>/dev/null | tail -1
+import json, sys
+import warp as wp
+rows = [r for r in json.load(open(sys.argv[1])) if r.get("variant") == "method" and "bytes_per_particle" in r]
+r = max(rows, key=lambda r: r["fluid_particles"])
+wp.config.quiet = True
+wp.init()
+print(int(0.85 * min(wp.get_device("cuda").total_memory, 80e9) / r["bytes_per_particle"]))
+PY
+)}
+  echo "largest probe: $LARGEST particles"
+  ( while sleep 10; do nvidia-smi --query-gpu=memory.used --format=csv,noheader; done ) > "$OUT/largest_memory.txt" 2>&1 &
+  timeout 400 python -m pipelines.cli bench speed --device cuda --sizes "$LARGEST" --variants method --loops host --min-seconds 0 \
+    --warmup-steps 1 --batch 2 --json "$OUT/speed_largest.json" --markdown "$OUT/speed_largest.md" 2>&1 | grep -v '^Module' | tail -6
+  kill %1 2>/dev/null; tail -3 "$OUT/largest_memory.txt" ;;
+s4b|s5b)  # after s4: the step-graph driver over whole runs (150 frames, both variants), sorting off at 10x, the stream pair
   TURBSPH_TEST_DEVICE=cuda timeout 60 python -m pytest -q -x -p no:cacheprovider tests/test_graph.py tests/test_turbulence.py \
     > "$OUT/cuda_tests_s4b.log" 2>&1; echo "cuda tests rc=$?"; tail -2 "$OUT/cuda_tests_s4b.log"
   timeout 60 python - <<'PY' 2>&1 | grep -v '^Module' | tee "$OUT/step_graph_runs.txt"
