@@ -34,17 +34,32 @@ def _set_velocity(sim, fn):
     return x, u
 
 
+def _walk(sim, omega_normal=None, tau=None, u_prime=None, force_sgs=None, omega_small=None):
+    """The solver's fused neighbour walk (vorticity_walk) with only the curl and/or the SSV part on."""
+    from solver.turbulence.vorticity import vorticity_walk
+
+    vec1 = wp.zeros(1, dtype=wp.vec3, device=DEVICE)
+    ssv = tau is not None
+    wp.launch(
+        vorticity_walk,
+        dim=sim.state.count,
+        inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, sim.bx, sim.bpsi, sim.bnd_nb.lists, sim.params,
+                0, int(omega_normal is not None), int(ssv), tau if ssv else wp.zeros(1, dtype=wp.mat33, device=DEVICE),
+                u_prime if ssv else vec1, vec1, omega_normal if omega_normal is not None else vec1,
+                force_sgs if ssv else vec1, omega_small if ssv else vec1],
+        device=DEVICE,
+    )
+
+
 def test_sph_curl_of_a_shear_flow_is_exact():
     # u = (S sin(2 pi y), 0, 0): omega_z = -2 pi S cos(2 pi y); interior particles, periodic box
-    from solver.turbulence.vorticity import sph_curl
-
     sim = Simulation(_lattice_scene(), device=DEVICE)
     sim._neighbors()
     sim._density()
     S = 1.0
     x, _ = _set_velocity(sim, lambda x: np.stack([S * np.sin(2 * np.pi * x[:, 1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1))
     omega = wp.zeros(sim.state.capacity, dtype=wp.vec3, device=DEVICE)
-    wp.launch(sph_curl, dim=sim.state.count, inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, sim.params, omega], device=DEVICE)
+    _walk(sim, omega_normal=omega)
     w = omega.numpy()[: sim.state.count]
     exact = -2 * np.pi * S * np.cos(2 * np.pi * x[:, 1])
     err = np.abs(w[:, 2] - exact).max() / (2 * np.pi * S)
@@ -54,8 +69,7 @@ def test_sph_curl_of_a_shear_flow_is_exact():
 
 
 def test_ssv_tensor_matches_algorithm_1_and_vanishes_for_uniform_flow():
-    from solver.kernels import cubic_w_np  # noqa: F401  (host twins live beside the device kernels)
-    from solver.turbulence.vorticity import ssv_filter_velocity, ssv_vorticity
+    from solver.turbulence.vorticity import ssv_filter_velocity
 
     sim = Simulation(_lattice_scene(), device=DEVICE)
     sim._neighbors()
@@ -67,7 +81,7 @@ def test_ssv_tensor_matches_algorithm_1_and_vanishes_for_uniform_flow():
     def run():
         grid, im = sim.fluid_nb.grid.view, sim.fluid_nb.use_images
         wp.launch(ssv_filter_velocity, n, inputs=[grid, sim.state.x, sim.state.u, sim.params, im, he, alpha, arrays["ub"], arrays["up"], arrays["tau"]], device=DEVICE)
-        wp.launch(ssv_vorticity, n, inputs=[sim.state.x, arrays["tau"], arrays["up"], sim.state.rho, sim.fluid_nb.lists, sim.params, arrays["f"], arrays["w"]], device=DEVICE)
+        _walk(sim, tau=arrays["tau"], u_prime=arrays["up"], force_sgs=arrays["f"], omega_small=arrays["w"])
         return {k: v.numpy()[:n] for k, v in arrays.items()}
 
     _set_velocity(sim, lambda x: np.tile([1.0, 0.5, 0.0], (len(x), 1)))

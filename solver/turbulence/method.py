@@ -6,6 +6,8 @@ Order inside one step (after u_{t+1/2} = u_{t-1/2} + dt a_t):
 2. With Hermite on, viscosity is evaluated on that u_t here (instead of on the
    extrapolated u_t inside a_t) -- the paper's point that u_t feeds viscosity.
 3. Each enabled scale: computed vorticity -> carried vorticity (Eq. 12) -> confinement (Eq. 6).
+   The scales share their neighbour walks: one for viscosity at t, the SPH curl and div tau, one for
+   Eq. 12 of every scale, one for Eq. 6 of every scale (solver/turbulence/vorticity.py, fused kernels).
 4. f_ext = k_L f_L + k_N f_N + k_S f_S (+ viscosity) is added: u_{t+1/2} += dt f_ext, a_t += f_ext.
 
 A scale whose k is 0 contributes no pass and allocates nothing.
@@ -17,17 +19,8 @@ from typing import Callable
 
 import warp as wp
 
-from ..forces import compute_accelerations
 from .hermite import velocity_at_t
-from .vorticity import (
-    apply_external_force,
-    confinement_force,
-    confinement_from_direction,
-    evolve_vorticity,
-    sph_curl,
-    ssv_filter_velocity,
-    ssv_vorticity,
-)
+from .vorticity import ScaleState, apply_external_force, confine_all, evolve_all, ssv_filter_velocity, vorticity_walk
 
 SCALES = ("large", "normal", "small")
 
@@ -40,13 +33,8 @@ class _Scale:
         z = lambda: wp.zeros(capacity, dtype=wp.vec3, device=device)  # noqa: E731
         self.computed = z()
         self.carried = z()
-        self.carried_next = z()
-
-    def commit(self, n: int) -> None:
-        """carried <- carried_next on the device (a copy, not a host-side swap of the two arrays: a captured
-        graph replays fixed array addresses, so a swap made while capturing would never happen again)."""
-        if n:
-            wp.copy(self.carried, self.carried_next, count=n)
+        self.carried_next = z()  # committed into carried by confine_all, per particle (no host-side swap:
+        # a captured graph replays fixed array addresses, so a swap made while capturing would never happen again)
 
 
 class TurbulenceMethod:
@@ -82,21 +70,44 @@ class TurbulenceMethod:
                 params=sim.params, model=sim.model, settings=cfg.large, capacity=cap, periodic=any(sim.model.periodic), device=dev
             )
             self.direction_large = wp.zeros(cap, dtype=wp.vec3, device=dev)
+        self._dummy_vec = wp.zeros(1, dtype=wp.vec3, device=dev)  # stands in for a disabled scale's arrays
+        self._dummy_mat = wp.zeros(1, dtype=wp.mat33, device=dev)
+        self._scale_states = [self._scale_state(name) for name in SCALES]
+
+    def _scale_state(self, name: str) -> ScaleState:
+        st = ScaleState()
+        sc = self.scales.get(name)
+        st.enabled = 1 if sc is not None else 0
+        st.computed = sc.computed if sc else self._dummy_vec
+        st.carried = sc.carried if sc else self._dummy_vec
+        st.carried_next = sc.carried_next if sc else self._dummy_vec
+        settings = sc.settings if sc else None
+        st.source_rate = float(settings.source_rate) if sc else 0.0
+        st.attenuation = float(settings.attenuation) if sc else 0.0
+        st.strength = float(settings.k * self.cfg.epsilon) if sc else 0.0
+        return st
 
     # ------------------------------------------------------------------ passes
 
     def passes(self) -> list[tuple[str, Callable[[], None]]]:
+        """The method's passes in step order; names are the per-pass profile's rows.
+
+        Fused (docs/performance.md, Finding 9): viscosity at t, the normal scale's curl and the SSV
+        div tau share one neighbour walk; Eq. 12 for all scales is one walk, Eq. 6 for all scales
+        another (which also commits the carried vorticity).
+        """
         if not self.active:
             return []
         out = [("velocity at t (Hermite)" if self.cfg.hermite else "velocity at t (linear)", self._velocity_at_t)]
-        if self.hermite_viscosity:
-            out.append(("viscosity at t", self._viscosity))
         if "large" in self.scales:
             out.append(("vorticity large (instant kernels)", self._large))
-        if "normal" in self.scales:
-            out.append(("vorticity normal (SPH curl)", self._normal))
         if "small" in self.scales:
-            out.append(("vorticity small (SSV)", self._small))
+            out.append(("vorticity small: 2H filter (SSV)", self._small_filter))
+        if self.hermite_viscosity or "normal" in self.scales or "small" in self.scales:
+            out.append(("neighbour walk: viscosity at t, SPH curl, div tau", self._walk))
+        if self.scales:
+            out.append(("vorticity evolution (Eq. 12)", self._evolve))
+            out.append(("vorticity confinement (Eq. 6)", self._confine))
         out.append(("external force", self._apply))
         return out
 
@@ -112,49 +123,36 @@ class TurbulenceMethod:
         s = self.sim.state
         self._launch(velocity_at_t, s.count, [s.v_half_prev, s.v_half, s.accel_prev, s.accel, s.dt, 1 if self.cfg.hermite else 0, self.cfg.hermite_threshold, s.u])
 
-    def _viscosity(self):
-        sim, s = self.sim, self.sim.state
-        self._launch(
-            compute_accelerations,
-            s.count,
-            [s.x, s.u, s.rho, s.pressure, sim.fluid_nb.lists, sim.bx, sim.bpsi, sim.bnd_nb.lists, sim.params, 2, self.accel_ext],
-        )
-
-    def _evolve_and_confine(self, scale: _Scale):
-        sim, s = self.sim, self.sim.state
-        st = scale.settings
-        self._launch(
-            evolve_vorticity,
-            s.count,
-            [s.x, scale.computed, scale.carried, s.rho, sim.fluid_nb.lists, sim.params, sim.model.viscosity, s.dt, st.source_rate, st.attenuation, scale.carried_next],
-        )
-        scale.commit(s.count)
-        return st.k * self.cfg.epsilon
-
-    def _normal(self):
-        sim, s = self.sim, self.sim.state
-        sc = self.scales["normal"]
-        self._launch(sph_curl, s.count, [s.x, s.u, s.rho, sim.fluid_nb.lists, sim.params, sc.computed])
-        strength = self._evolve_and_confine(sc)
-        self._launch(confinement_force, s.count, [s.x, sc.carried, s.rho, sim.fluid_nb.lists, sim.params, strength, self.accel_ext])
-
-    def _small(self):
-        sim, s = self.sim, self.sim.state
-        sc = self.scales["small"]
-        a = self.cfg.small.alpha
-        grid = sim.fluid_nb.grid.view
-        im = sim.fluid_nb.use_images
-        self._launch(ssv_filter_velocity, s.count, [grid, s.x, s.u, sim.params, im, self.filter_radius, a, self.u_bar, self.u_prime, self.tau])
-        self._launch(ssv_vorticity, s.count, [s.x, self.tau, self.u_prime, s.rho, sim.fluid_nb.lists, sim.params, self.force_sgs, sc.computed])
-        strength = self._evolve_and_confine(sc)
-        self._launch(confinement_force, s.count, [s.x, sc.carried, s.rho, sim.fluid_nb.lists, sim.params, strength, self.accel_ext])
-
     def _large(self):
         s = self.sim.state
-        sc = self.scales["large"]
-        self.kernels.compute(s.x, s.u, s.rho, s.count, sc.computed, self.direction_large)
-        strength = self._evolve_and_confine(sc)
-        self._launch(confinement_from_direction, s.count, [self.direction_large, sc.carried, strength, self.accel_ext])
+        self.kernels.compute(s.x, s.u, s.rho, s.count, self.scales["large"].computed, self.direction_large)
+
+    def _small_filter(self):
+        sim, s = self.sim, self.sim.state
+        grid, im = sim.fluid_nb.grid.view, sim.fluid_nb.use_images
+        self._launch(ssv_filter_velocity, s.count, [grid, s.x, s.u, sim.params, im, self.filter_radius, self.cfg.small.alpha, self.u_bar, self.u_prime, self.tau])
+
+    def _walk(self):
+        sim, s = self.sim, self.sim.state
+        ssv = "small" in self.scales
+        self._launch(
+            vorticity_walk,
+            s.count,
+            [s.x, s.u, s.rho, sim.fluid_nb.lists, sim.bx, sim.bpsi, sim.bnd_nb.lists, sim.params,
+             1 if self.hermite_viscosity else 0, 1 if "normal" in self.scales else 0, 1 if ssv else 0,
+             self.tau if ssv else self._dummy_mat, self.u_prime if ssv else self._dummy_vec, self.accel_ext,
+             self.scales["normal"].computed if "normal" in self.scales else self._dummy_vec,
+             self.force_sgs if ssv else self._dummy_vec, self.scales["small"].computed if ssv else self._dummy_vec],
+        )
+
+    def _evolve(self):
+        sim, s = self.sim, self.sim.state
+        self._launch(evolve_all, s.count, [s.x, s.rho, sim.fluid_nb.lists, sim.params, sim.model.viscosity, s.dt, *self._scale_states])
+
+    def _confine(self):
+        sim, s = self.sim, self.sim.state
+        direction = self.direction_large if "large" in self.scales else self._dummy_vec
+        self._launch(confine_all, s.count, [s.x, s.rho, sim.fluid_nb.lists, sim.params, direction, *self._scale_states, self.accel_ext])
 
     def _apply(self):
         s = self.sim.state

@@ -24,31 +24,6 @@ from ..neighbors import NeighborList, image_active, image_offset, pair_vector
 
 
 @wp.kernel
-def sph_curl(
-    x: wp.array(dtype=wp.vec3),
-    vel: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    fluid: NeighborList,
-    p: SphParams,
-    omega: wp.array(dtype=wp.vec3),
-):
-    """omega_i = sum_j (m/rho_j) (u_i - u_j) x grad W_ij (Eq. 3)."""
-    i = wp.tid()
-    xi = x[i]
-    ui = vel[i]
-    w = wp.vec3(0.0)
-    k = int(0)
-    k_end = fluid.count[i]
-    while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
-        j = fluid.index[i, k]
-        if j != i:
-            g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
-            w += (p.mass / rho[j]) * wp.cross(ui - vel[j], g)
-        k += 1
-    omega[i] = w
-
-
-@wp.kernel
 def ssv_filter_velocity(
     grid: CellGridView,
     x: wp.array(dtype=wp.vec3),
@@ -113,118 +88,6 @@ def ssv_filter_velocity(
 
 
 @wp.kernel
-def ssv_vorticity(
-    x: wp.array(dtype=wp.vec3),
-    tau: wp.array(dtype=wp.mat33),
-    u_prime: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    fluid: NeighborList,
-    p: SphParams,
-    force_sgs: wp.array(dtype=wp.vec3),
-    omega: wp.array(dtype=wp.vec3),
-):
-    """f^sgs = div tau (Eq. 13) and omega^S = |div tau| curl u' (Eq. 11)."""
-    i = wp.tid()
-    xi = x[i]
-    ti = tau[i]
-    upi = u_prime[i]
-    div = wp.vec3(0.0)
-    curl = wp.vec3(0.0)
-    k = int(0)
-    k_end = fluid.count[i]
-    while k < k_end:
-        j = fluid.index[i, k]
-        if j != i:
-            g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
-            vol = p.mass / rho[j]
-            div += vol * ((tau[j] - ti) * g)
-            curl += vol * wp.cross(upi - u_prime[j], g)
-        k += 1
-    force_sgs[i] = div
-    omega[i] = wp.length(div) * curl
-
-
-@wp.kernel
-def evolve_vorticity(
-    x: wp.array(dtype=wp.vec3),
-    omega_computed: wp.array(dtype=wp.vec3),
-    carried_in: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    fluid: NeighborList,
-    p: SphParams,
-    nu: float,
-    dt: wp.array(dtype=float),
-    source_rate: float,
-    attenuation: float,
-    carried_out: wp.array(dtype=wp.vec3),
-):
-    """One explicit step of Eq. 12 for the carried vorticity w (diffusion only when nu > 0)."""
-    i = wp.tid()
-    h = dt[0]
-    wi = carried_in[i]
-    lap = wp.vec3(0.0)
-    if nu > 0.0:
-        xi = x[i]
-        eps = 0.01 * p.support * p.support
-        k = int(0)
-        k_end = fluid.count[i]
-        while k < k_end:
-            j = fluid.index[i, k]
-            if j != i:
-                d = pair_vector(xi, x[j], p)
-                g = cubic_grad_w(d, p.support)
-                lap += (2.0 * p.mass / rho[j] * wp.dot(d, g) / (wp.dot(d, d) + eps)) * (wi - carried_in[j])
-            k += 1
-    relax = wp.min(source_rate * h, 1.0)
-    w = wi + h * nu * lap + relax * (omega_computed[i] - wi)
-    carried_out[i] = w * wp.exp(-attenuation * h)
-
-
-@wp.kernel
-def confinement_force(
-    x: wp.array(dtype=wp.vec3),
-    omega: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    fluid: NeighborList,
-    p: SphParams,
-    strength: float,
-    accel: wp.array(dtype=wp.vec3),
-):
-    """accel_i += k epsilon (N_i x omega_i), N = grad|omega| / |grad|omega|| (Eq. 6)."""
-    i = wp.tid()
-    xi = x[i]
-    wi = omega[i]
-    mi = wp.length(wi)
-    eta = wp.vec3(0.0)
-    k = int(0)
-    k_end = fluid.count[i]
-    while k < k_end:
-        j = fluid.index[i, k]
-        if j != i:
-            g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
-            eta += (p.mass / rho[j] * (wp.length(omega[j]) - mi)) * g
-        k += 1
-    le = wp.length(eta)
-    if le > 1.0e-12:
-        accel[i] = accel[i] + strength * wp.cross(eta / le, wi)
-
-
-@wp.kernel
-def confinement_from_direction(
-    direction: wp.array(dtype=wp.vec3),
-    omega: wp.array(dtype=wp.vec3),
-    strength: float,
-    accel: wp.array(dtype=wp.vec3),
-):
-    """accel_i += k epsilon (N_i x omega_i) with N_i given (large scale: interpolated from instant kernels)."""
-    i = wp.tid()
-    n = direction[i]
-    ln = wp.length(n)
-    if ln > 1.0e-12:
-        accel[i] = accel[i] + strength * wp.cross(n / ln, omega[i])
-
-
-@wp.kernel
 def apply_external_force(
     v_half: wp.array(dtype=wp.vec3),
     accel: wp.array(dtype=wp.vec3),
@@ -237,3 +100,228 @@ def apply_external_force(
     v_half[i] = v_half[i] + dt[0] * f
     accel[i] = accel[i] + f
     accel_ext[i] = wp.vec3(0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Fused passes: one neighbour walk computes what several passes need (docs/performance.md,
+# Finding 9). Each quantity keeps the arithmetic, and on the CPU the bits, of the single-purpose
+# kernels these replaced (sph_curl, ssv_vorticity, evolve_vorticity, confinement_force).
+
+
+@wp.kernel
+def vorticity_walk(
+    x: wp.array(dtype=wp.vec3),
+    vel: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    do_viscosity: int,
+    do_curl: int,
+    do_ssv: int,
+    tau: wp.array(dtype=wp.mat33),
+    u_prime: wp.array(dtype=wp.vec3),
+    accel_ext: wp.array(dtype=wp.vec3),
+    omega_normal: wp.array(dtype=wp.vec3),
+    force_sgs: wp.array(dtype=wp.vec3),
+    omega_small: wp.array(dtype=wp.vec3),
+):
+    """One walk over the fluid neighbours (and, for viscosity, the boundary ones) for:
+
+    - viscosity on the Hermite u_t (forces.py's Laplacian, fluid and wall terms): accel_ext = a^v;
+    - the normal scale's SPH curl, omega_i^N = sum_j (m/rho_j) (u_i - u_j) x grad W_ij (Eq. 3);
+    - the SSV f^sgs = div tau = sum_j (m/rho_j) (tau_j - tau_i) grad W_ij (Eq. 13) and
+      omega^S = |div tau| curl u' (Eq. 11), tau and u' from :func:`ssv_filter_velocity`.
+    """
+    i = wp.tid()
+    xi = x[i]
+    ui = vel[i]
+    eps = 0.01 * p.support * p.support
+    visc = wp.vec3(0.0)
+    w = wp.vec3(0.0)
+    div = wp.vec3(0.0)
+    curl = wp.vec3(0.0)
+    ti = wp.mat33(0.0)
+    upi = wp.vec3(0.0)
+    if do_ssv != 0:
+        ti = tau[i]
+        upi = u_prime[i]
+    fluid_viscosity = do_viscosity != 0 and p.viscosity_coeff > 0.0
+    k = int(0)
+    k_end = fluid.count[i]
+    while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
+        j = fluid.index[i, k]
+        if j != i:
+            d = pair_vector(xi, x[j], p)
+            g = cubic_grad_w(d, p.support)
+            if fluid_viscosity:
+                visc += (p.viscosity_coeff * p.mass / rho[j] * wp.dot(ui - vel[j], d) / (wp.dot(d, d) + eps)) * g
+            if do_curl != 0:
+                w += (p.mass / rho[j]) * wp.cross(ui - vel[j], g)
+            if do_ssv != 0:
+                vol = p.mass / rho[j]
+                div += vol * ((tau[j] - ti) * g)
+                curl += vol * wp.cross(upi - u_prime[j], g)
+        k += 1
+    if do_viscosity != 0:
+        if p.boundary_viscosity_coeff > 0.0:
+            k = int(0)
+            k_end = bnd.count[i]
+            while k < k_end:
+                b = bnd.index[i, k]
+                d = pair_vector(xi, bx[b], p)
+                g = cubic_grad_w(d, p.support)
+                visc += (p.boundary_viscosity_coeff * bpsi[b] / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
+                k += 1
+        accel_ext[i] = visc
+    if do_curl != 0:
+        omega_normal[i] = w
+    if do_ssv != 0:
+        force_sgs[i] = div
+        omega_small[i] = wp.length(div) * curl
+
+
+@wp.struct
+class ScaleState:
+    """One vorticity scale's arrays and constants for the fused evolution and confinement."""
+
+    computed: wp.array(dtype=wp.vec3)  # this step's omega of the scale
+    carried: wp.array(dtype=wp.vec3)  # w, carried between steps
+    carried_next: wp.array(dtype=wp.vec3)  # Eq. 12's output, committed into ``carried`` by confine_all
+    source_rate: float
+    attenuation: float
+    strength: float  # k epsilon of Eq. 6
+    enabled: int
+
+
+@wp.func
+def _evolved(sc: ScaleState, i: int, wi: wp.vec3, lap: wp.vec3, nu: float, h: float) -> wp.vec3:
+    relax = wp.min(sc.source_rate * h, 1.0)
+    w = wi + h * nu * lap + relax * (sc.computed[i] - wi)
+    return w * wp.exp(-sc.attenuation * h)
+
+
+@wp.kernel
+def evolve_all(
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    fluid: NeighborList,
+    p: SphParams,
+    nu: float,
+    dt: wp.array(dtype=float),
+    large: ScaleState,
+    normal: ScaleState,
+    small: ScaleState,
+):
+    """One explicit step of Eq. 12 for every enabled scale, in one walk (the scales share the diffusion weights).
+
+    lap(w)_i = sum_j 2 (m/rho_j) (x_ij . grad W_ij) / (|x_ij|^2 + 0.01 H^2) (w_i - w_j), only when nu > 0;
+    w <- (w + dt nu lap(w) + min(source_rate dt, 1) (omega_computed - w)) exp(-attenuation dt).
+    """
+    i = wp.tid()
+    h = dt[0]
+    wl = wp.vec3(0.0)
+    wn = wp.vec3(0.0)
+    wsm = wp.vec3(0.0)
+    if large.enabled != 0:
+        wl = large.carried[i]
+    if normal.enabled != 0:
+        wn = normal.carried[i]
+    if small.enabled != 0:
+        wsm = small.carried[i]
+    lap_l = wp.vec3(0.0)
+    lap_n = wp.vec3(0.0)
+    lap_s = wp.vec3(0.0)
+    if nu > 0.0:
+        xi = x[i]
+        eps = 0.01 * p.support * p.support
+        k = int(0)
+        k_end = fluid.count[i]
+        while k < k_end:
+            j = fluid.index[i, k]
+            if j != i:
+                d = pair_vector(xi, x[j], p)
+                g = cubic_grad_w(d, p.support)
+                c = 2.0 * p.mass / rho[j] * wp.dot(d, g) / (wp.dot(d, d) + eps)
+                if large.enabled != 0:
+                    lap_l += c * (wl - large.carried[j])
+                if normal.enabled != 0:
+                    lap_n += c * (wn - normal.carried[j])
+                if small.enabled != 0:
+                    lap_s += c * (wsm - small.carried[j])
+            k += 1
+    if large.enabled != 0:
+        large.carried_next[i] = _evolved(large, i, wl, lap_l, nu, h)
+    if normal.enabled != 0:
+        normal.carried_next[i] = _evolved(normal, i, wn, lap_n, nu, h)
+    if small.enabled != 0:
+        small.carried_next[i] = _evolved(small, i, wsm, lap_s, nu, h)
+
+
+@wp.kernel
+def confine_all(
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    fluid: NeighborList,
+    p: SphParams,
+    direction_large: wp.array(dtype=wp.vec3),
+    large: ScaleState,
+    normal: ScaleState,
+    small: ScaleState,
+    accel: wp.array(dtype=wp.vec3),
+):
+    """Eq. 6 for every enabled scale, added in the order large, normal, small; commits carried <- carried_next.
+
+    a_i += k epsilon (N_i x w_i), N_i = eta_i / |eta_i|. The large scale's eta is interpolated from the
+    instant kernels; the normal and small scales' is eta_i = sum_j (m/rho_j) (|w_j| - |w_i|) grad W_ij,
+    from one walk. The walk reads only ``carried_next``, so each particle commits its own ``carried``.
+    """
+    i = wp.tid()
+    a = accel[i]
+    if large.enabled != 0:
+        nd = direction_large[i]
+        ln = wp.length(nd)
+        if ln > 1.0e-12:
+            a = a + large.strength * wp.cross(nd / ln, large.carried_next[i])
+    wn = wp.vec3(0.0)
+    ws = wp.vec3(0.0)
+    mn = float(0.0)
+    ms = float(0.0)
+    if normal.enabled != 0:
+        wn = normal.carried_next[i]
+        mn = wp.length(wn)
+    if small.enabled != 0:
+        ws = small.carried_next[i]
+        ms = wp.length(ws)
+    if normal.enabled != 0 or small.enabled != 0:
+        xi = x[i]
+        eta_n = wp.vec3(0.0)
+        eta_s = wp.vec3(0.0)
+        k = int(0)
+        k_end = fluid.count[i]
+        while k < k_end:
+            j = fluid.index[i, k]
+            if j != i:
+                g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+                if normal.enabled != 0:
+                    eta_n += (p.mass / rho[j] * (wp.length(normal.carried_next[j]) - mn)) * g
+                if small.enabled != 0:
+                    eta_s += (p.mass / rho[j] * (wp.length(small.carried_next[j]) - ms)) * g
+            k += 1
+        if normal.enabled != 0:
+            le = wp.length(eta_n)
+            if le > 1.0e-12:
+                a = a + normal.strength * wp.cross(eta_n / le, wn)
+        if small.enabled != 0:
+            le = wp.length(eta_s)
+            if le > 1.0e-12:
+                a = a + small.strength * wp.cross(eta_s / le, ws)
+    accel[i] = a
+    if large.enabled != 0:
+        large.carried[i] = large.carried_next[i]
+    if normal.enabled != 0:
+        normal.carried[i] = wn
+    if small.enabled != 0:
+        small.carried[i] = ws
