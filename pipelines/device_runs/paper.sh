@@ -9,8 +9,8 @@
 #   bash pipelines/device_runs/paper.sh s4       # session 4: the cell grid before/after (old tree from .gpu/old_tree.tar.gz, same
 #                                                # card, same call), sweep 24k..4M, plain WCSPH 1M, 10x dam conventional
 #   bash pipelines/device_runs/paper.sh s4b      # whole dam-break runs on step graphs; the 10x dam unsorted; Table 1's stream pair
-#   bash pipelines/device_runs/paper.sh s5a      # session 5: strided reductions + slot-major lists before/after (old tree
-#                                                # .gpu/old_tree.tar.gz rerun in the same call): 24k and 1M profiled, WCSPH 1M
+#   bash pipelines/device_runs/paper.sh s5a      # session 5 before/after in one call: old tree, reductions + slot-major lists
+#                                                # (mid tree), + fused method walks (this tree); 24k and 1M profiled, WCSPH 1M
 #   bash pipelines/device_runs/paper.sh s5b      # = s4b on the session-5 tree (step graphs over whole runs, sorting, stream pair)
 #   bash pipelines/device_runs/paper.sh s5c      # 250k and 4M profiled, then the largest dam break with the method (direct probe)
 #   LONG_TWO=1 LONG_WALL=540 ... long            # only the method's dam break and stream
@@ -110,14 +110,15 @@ s4)  # session 4, most needed first, each part's files in $OUT as it ends
   sw 50 speed_cells2 --sizes 24k,1M --profile --min-seconds 0.8 --set solver.grid_cells_per_support=2
   J=$OUT/table1_10x.jsonl
   b 50 sample_scenes/dam_break.toml --frames 149 --warmup 1 --set particles.spacing=0.00928 $OFF --label dam240k_conventional ;;
-s5a)  # session 5, before/after in one call: the old tree first (compiles its own modules), then the new
+s5a)  # session 5, before/after in one call: the old tree (.gpu/old_tree.tar.gz), the reductions + slot-major lists alone
+  # (.gpu/mid_tree.tar.gz), and this tree (+ fused method walks); each tree compiles its own modules
   OLD=$T/old_tree; mkdir -p "$OLD" && tar -xzf .gpu/old_tree.tar.gz -C "$OLD"
+  MID=$T/mid_tree; mkdir -p "$MID" && tar -xzf .gpu/mid_tree.tar.gz -C "$MID"
   TURBSPH_TEST_DEVICE=cuda timeout 150 python -m pytest -q -x -p no:cacheprovider tests/test_reductions.py tests/test_kernels_neighbors.py \
     tests/test_graph.py tests/test_turbulence.py > "$OUT/cuda_tests_s5.log" 2>&1; echo "cuda tests rc=$?"; tail -2 "$OUT/cuda_tests_s5.log"
   sw 80 speed_new --sizes 24k,1M --profile --min-seconds 0.8
-  (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 110 speed_old --sizes 24k,1M --profile --min-seconds 0.8)
-  sw 40 speed_new_unprofiled --sizes 24k,1M --min-seconds 1
-  (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 40 speed_old_unprofiled --sizes 24k,1M --min-seconds 1)
+  (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 100 speed_old --sizes 24k,1M --profile --min-seconds 0.8)
+  (cd "$MID" && PYTHONPATH=$MID:$T/vtk_site:$T/warp_site sw 100 speed_mid --sizes 24k,1M --profile --min-seconds 0.8)
   sw 30 wcsph_1M_new --sizes 1M --variants conventional --set solver.method=wcsph --min-seconds 1
   (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 30 wcsph_1M_old --sizes 1M --variants conventional --set solver.method=wcsph --min-seconds 1)
   sw 30 speed_24k_graph --sizes 24k --loops graph,host --min-seconds 0.8
