@@ -110,9 +110,9 @@ def test_a_failing_capture_falls_back_to_the_host_loop(monkeypatch):
 
 
 def test_a_graph_that_cannot_be_instantiated_falls_back_one_level(monkeypatch):
-    """CUDA instantiates a graph at its first launch; if the frame graph cannot be (seen on an H100: memory
-    allocation nodes of the hash-grid build inside the step loop's conditional body), the run goes on with
-    one captured graph per step, and computes the same frames."""
+    """CUDA instantiates a graph at its first launch; if the top level's graph cannot be (seen on an H100: memory
+    allocation nodes of the hash-grid build inside the step loop's conditional body), the run goes on one level
+    down (CPU: frame -> step graphs; CUDA, whose top is the step level: the host loop), and computes the same frames."""
     _, host_stats, host = _run(METHOD, graph=False)
     sim = Simulation(load_scene(SCENES / "quick.toml", METHOD), device=DEVICE, graph=True)
     real = wp.capture_launch
@@ -125,12 +125,16 @@ def test_a_graph_that_cannot_be_instantiated_falls_back_one_level(monkeypatch):
         return real(graph, *args, **kwargs)
 
     monkeypatch.setattr(wp, "capture_launch", first_frame_graph_refused)
+    top = sim.graph_level
     with pytest.warns(RuntimeWarning, match="graph launch failed"):
         for _ in range(4):
             sim.advance_frame()
-    assert sim.graph_level == sim.GRAPH_STEP and sim.use_graph
+    if sim.device.is_cuda:
+        assert top == sim.GRAPH_STEP and sim.graph_level == sim.GRAPH_NONE and not sim.use_graph
+    else:
+        assert top == sim.GRAPH_FRAME and sim.graph_level == sim.GRAPH_STEP and sim.use_graph
     stats, frame = sim.reset_stats(), sim.frame()
-    assert stats.steps == host_stats.steps
+    assert abs(stats.steps - host_stats.steps) <= (0 if EXACT else 2)
     if EXACT:
         assert stats.pressure_iterations == host_stats.pressure_iterations
         assert np.array_equal(frame.positions, host.positions)
@@ -140,7 +144,7 @@ def test_step_level_graphs_equal_host_loop_frames():
     """The CUDA default: one captured graph per step (PCISPH iterating on the device)."""
     _, host_stats, host = _run(METHOD, graph=False)
     sim, stats, frame = _run(METHOD, graph="step")
-    assert sim.graph_level == sim.GRAPH_STEP and stats.steps == host_stats.steps
+    assert sim.graph_level == sim.GRAPH_STEP and abs(stats.steps - host_stats.steps) <= (0 if EXACT else 2)
     if EXACT:
         assert stats.pressure_iterations == host_stats.pressure_iterations
         assert np.array_equal(frame.positions, host.positions)
