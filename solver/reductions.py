@@ -1,20 +1,25 @@
 """Whole-array reductions (sums and maxima over particles) without one atomic per particle.
 
 A kernel in which every particle does ``wp.atomic_add(stats, 0, value)`` serialises a
-million updates on one address: on an H100 that cost ~1 ms per PCISPH iteration at
-1M particles (docs/performance.md, Finding 8). Here each of ``threads`` threads walks a
-strided slice of the array (coalesced: thread t reads t, t + threads, ...), keeps its
-partial sum and maximum in registers, and makes one atomic update at the end.
+million updates on one address: on an H100 that cost ~1.2 ms per PCISPH iteration at
+1M particles (docs/performance.md, Finding 8). Here a reduction is two launches:
 
-On the CPU, Warp runs a launch on one thread in index order, so a single reducing thread
-gives exactly the old per-particle atomic order (bitwise the same sums).
+1. ``threads`` threads (about n / 16) each walk a strided slice of the array (coalesced:
+   thread t reads t, t + threads, ...), keep a partial sum and maximum in registers, and
+   add them into one of ``SLOTS`` partial slots (slot t mod SLOTS), so each address sees
+   ~n / (16 SLOTS) atomics and the slots are updated in parallel;
+2. one thread folds the slots into the result and zeroes them for the next use.
+
+On the CPU, Warp runs a launch on one thread in index order, so one reducing thread and
+one slot give exactly the old per-particle atomic order (bitwise the same sums).
 """
 
 from __future__ import annotations
 
 import warp as wp
 
-CUDA_REDUCTION_THREADS = 4096  # ~31 per SM on an H100: enough to stream the array, few enough to keep atomics cheap
+CUDA_SLOTS = 256  # partial slots on CUDA
+ITEMS_PER_THREAD = 16  # array elements per reducing thread on CUDA
 
 
 def reduction_threads(n: int, device) -> int:
@@ -23,21 +28,23 @@ def reduction_threads(n: int, device) -> int:
         return 0
     if not wp.get_device(device).is_cuda:
         return 1
-    return min(n, CUDA_REDUCTION_THREADS)
+    return min(n, max(CUDA_SLOTS, -(-n // ITEMS_PER_THREAD)))
+
+
+def reduction_slots(device) -> int:
+    return CUDA_SLOTS if wp.get_device(device).is_cuda else 1
 
 
 @wp.kernel
-def compression_stats(
+def compression_partials(
     rho: wp.array(dtype=float),
     n: int,
     rest_density: float,
     threads: int,
-    stats: wp.array(dtype=float),
+    slots: int,
+    partials: wp.array(dtype=float),
 ):
-    """stats[0] += sum_i max(rho_i - rho0, 0) / rho0; stats[1] = max(stats[1], max_i of the same).
-
-    PCISPH's convergence measure (solver/pressure/pcisph.py); ``stats`` is zeroed by the caller.
-    """
+    """Partial [sum, max] of max(rho_i - rho0, 0) / rho0 into slot (t mod slots): sums at [s], maxima at [slots + s]."""
     t = wp.tid()
     total = float(0.0)
     peak = float(0.0)
@@ -47,18 +54,20 @@ def compression_stats(
         total += rel
         peak = wp.max(peak, rel)
         i += threads
-    wp.atomic_add(stats, 0, total)
-    wp.atomic_max(stats, 1, peak)
+    s = t % slots
+    wp.atomic_add(partials, s, total)
+    wp.atomic_max(partials, slots + s, peak)
 
 
 @wp.kernel
-def max_finite_length(
+def length_partials(
     v: wp.array(dtype=wp.vec3),
     n: int,
     threads: int,
-    out: wp.array(dtype=float),
+    slots: int,
+    partials: wp.array(dtype=float),
 ):
-    """out[0] = max(out[0], max_i |v_i|) over the finite |v_i| (the CFL speed and force scales)."""
+    """Partial max over the finite |v_i| into slot (t mod slots) (at [slots + s]; the sums [s] stay 0)."""
     t = wp.tid()
     peak = float(0.0)
     i = t
@@ -67,18 +76,50 @@ def max_finite_length(
         if wp.isfinite(s):
             peak = wp.max(peak, s)
         i += threads
-    wp.atomic_max(out, 0, peak)
+    wp.atomic_max(partials, slots + t % slots, peak)
 
 
-def launch_compression_stats(rho: wp.array, n: int, rest_density: float, stats: wp.array, device) -> None:
-    """Adds PCISPH's [sum, max] relative compression of rho[:n] into ``stats`` (see :func:`compression_stats`)."""
-    threads = reduction_threads(n, device)
-    if threads:
-        wp.launch(compression_stats, dim=threads, inputs=[rho, n, float(rest_density), threads, stats], device=device)
+@wp.kernel
+def fold_partials(partials: wp.array(dtype=float), slots: int, sum_out: wp.array(dtype=float), sum_index: int,
+                  max_out: wp.array(dtype=float), max_index: int):
+    """One thread: sum_out[sum_index] += sum of the slots; max_out[max_index] = max(it, the slots' max); slots <- 0.
+
+    A negative index skips that output.
+    """
+    total = float(0.0)
+    peak = float(0.0)
+    for s in range(slots):
+        total += partials[s]
+        peak = wp.max(peak, partials[slots + s])
+        partials[s] = 0.0
+        partials[slots + s] = 0.0
+    if sum_index >= 0:
+        sum_out[sum_index] = sum_out[sum_index] + total
+    if max_index >= 0:
+        max_out[max_index] = wp.max(max_out[max_index], peak)
 
 
-def launch_max_length(v: wp.array, n: int, out: wp.array, device) -> None:
-    """out[0] = max(out[0], max |v[:n]|) over finite lengths (see :func:`max_finite_length`)."""
-    threads = reduction_threads(n, device)
-    if threads:
-        wp.launch(max_finite_length, dim=threads, inputs=[v, n, threads, out], device=device)
+class Reducer:
+    """Partial slots for reductions on one device (reused by every reduction of a simulation)."""
+
+    def __init__(self, device):
+        self.device = device
+        self.slots = reduction_slots(device)
+        self.partials = wp.zeros(2 * self.slots, dtype=float, device=device)
+
+    def compression_stats(self, rho: wp.array, n: int, rest_density: float, stats: wp.array) -> None:
+        """stats[0] += sum_i max(rho_i - rho0, 0) / rho0 over rho[:n]; stats[1] = max(stats[1], the same's max).
+
+        PCISPH's convergence measure (solver/pressure/pcisph.py); the caller zeroes ``stats``.
+        """
+        threads = reduction_threads(n, self.device)
+        if threads:
+            wp.launch(compression_partials, dim=threads, inputs=[rho, n, float(rest_density), threads, self.slots, self.partials], device=self.device)
+            wp.launch(fold_partials, dim=1, inputs=[self.partials, self.slots, stats, 0, stats, 1], device=self.device)
+
+    def max_length(self, v: wp.array, n: int, out: wp.array) -> None:
+        """out[0] = max(out[0], max |v[:n]|) over finite lengths (the CFL speed and force scales)."""
+        threads = reduction_threads(n, self.device)
+        if threads:
+            wp.launch(length_partials, dim=threads, inputs=[v, n, threads, self.slots, self.partials], device=self.device)
+            wp.launch(fold_partials, dim=1, inputs=[self.partials, self.slots, out, -1, out, 0], device=self.device)

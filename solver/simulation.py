@@ -40,7 +40,7 @@ from .forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY, compute_acceler
 from .frame import Frame, PendingFrame
 from .model import WALL_LAYERS, Model, expected_max_speed
 from .neighbors import BOUNDARY_SELF_NEIGHBORS_AT_2D, NeighborSearch, list_capacity
-from .reductions import launch_compression_stats, launch_max_length
+from .reductions import Reducer
 from .pressure.pcisph import add_arrays, correct_pressure, pcisph_loop_continue, pcisph_loop_start, predict_positions
 from .pressure.wcsph import tait_params, tait_pressure
 from .scene import Scene
@@ -200,6 +200,7 @@ class Simulation:
         n = required_capacity(scene, n0)
         _check_memory(self.device, n, len(self.boundary_x), scene)
         self.state = State(n, self.device)
+        self.reducer = Reducer(self.device)  # sums and maxima over particles (solver/reductions.py)
         self.state.load(fluid_x, fluid_v, np.arange(n0, dtype=np.int32))
         self.sources = ParticleSources(scene, self.state, self.device)
 
@@ -462,7 +463,7 @@ class Simulation:
             s.count,
             [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.terms_full, s.accel],
         )
-        launch_max_length(s.accel, s.count, s.max_accel, self.device)
+        self.reducer.max_length(s.accel, s.count, s.max_accel)
 
     def _forces_nonpressure(self):
         s = self.state
@@ -471,7 +472,7 @@ class Simulation:
             s.count,
             [s.x, s.u, s.rho, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.terms_nonpressure, self.accel_np],
         )
-        launch_max_length(self.accel_np, s.count, s.max_accel, self.device)
+        self.reducer.max_length(self.accel_np, s.count, s.max_accel)
 
     def _pcisph_solve(self):
         s, n = self.state, self.state.count
@@ -504,7 +505,7 @@ class Simulation:
             n,
             [self.x_pred, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure],
         )
-        launch_compression_stats(self.rho_pred, n, self.model.rest_density, self.error_stats, self.device)
+        self.reducer.compression_stats(self.rho_pred, n, self.model.rest_density, self.error_stats)
         self._launch(pressure_accelerations, n, [s.x, self.rho_pred, s.pressure, self.fluid_nb.lists, self.bx, self.bpsi, self.bnd_nb.lists, self.params, self.accel_p])
 
     def _pcisph_iteration(self):
@@ -535,7 +536,7 @@ class Simulation:
     def _drift(self):
         s = self.state
         self._launch(drift, s.count, [s.x, s.v_half, s.accel, s.accel_prev, s.dt, self.params, s.flags, s.sim_time, s.step_count, s.frame_end, s.last_step])
-        launch_max_length(s.v_half, s.count, s.max_speed, self.device)  # the next step's CFL speed
+        self.reducer.max_length(s.v_half, s.count, s.max_speed)  # the next step's CFL speed
 
     def _shift(self):
         s = self.state
