@@ -13,7 +13,8 @@
 #                                                # (mid tree), + fused method walks (this tree); 24k and 1M profiled, WCSPH 1M
 #   bash pipelines/device_runs/paper.sh s5b      # = s4b on the session-5 tree (step graphs over whole runs, sorting, stream pair)
 #   bash pipelines/device_runs/paper.sh s5c      # 24k-4M profiled, then the largest dam break with the method (direct probe)
-#   bash pipelines/device_runs/paper.sh s5d      # CUDA tests, Table 1's dam pair, the sweep 24k-4M, the previous tree at 24k/1M
+#   bash pipelines/device_runs/paper.sh s5d      # the sweep 24k-4M, the previous tree at 24k/1M (no VTK needed)
+#   bash pipelines/device_runs/paper.sh s5e      # CUDA tests, Table 1's dam pair (needs VTK)
 #   LARGEST=55000000 bash pipelines/device_runs/paper.sh largest   # the direct capacity probe
 #   LONG_TWO=1 LONG_WALL=540 ... long            # only the method's dam break and stream
 # Needs warp (.gpu/warp_device.sh) and the minimal VTK (.gpu/vtk_min.tar.xz: vtkCommonCore/DataModel/IOXML of the
@@ -28,7 +29,8 @@ R=$T/turbsph_runs
 mkdir -p "$R" "$OUT"
 MODE=$1
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv | tee "$R/gpu_$MODE.txt" "$OUT/gpu_$MODE.txt"
-python -c "import warp, vtkmodules.vtkIOXML; print('warp', warp.config.version, 'vtk ok')" || exit 3
+python -c "import warp; print('warp', warp.config.version)" || exit 3
+python -c "import vtkmodules.vtkIOXML" 2>/dev/null && echo "vtk ok" || echo "no VTK here: modes that write frames will fail"
 # the conventional twin: solver.scene.CONVENTIONAL_OVERRIDES as --set arguments
 OFF=$(python -c "from solver.scene import CONVENTIONAL_OVERRIDES as c; print(' '.join('--set ' + o for o in c))")
 run() {  # run NAME LIMIT_S ARGS...: `turbsph run` on cuda into $R/NAME
@@ -125,17 +127,18 @@ s5a)  # session 5, before/after in one call: the old tree (.gpu/old_tree.tar.gz)
   (cd "$OLD" && PYTHONPATH=$OLD:$T/vtk_site:$T/warp_site sw 30 wcsph_1M_old --sizes 1M --variants conventional --set solver.method=wcsph --min-seconds 1)
   sw 30 speed_24k_graph --sizes 24k --loops graph,host --min-seconds 0.8
   sw 30 particle_major_1M --sizes 1M --min-seconds 1 --neighbor-layout particle-major ;;
-s5d)  # session 5 after the lost s5c call: CUDA tests of the fused walks and graphs, Table 1's dam pair (`turbsph run`),
-  # the sweep 24k-4M profiled, and the previous tree (.gpu/mid_tree.tar.gz: 4096-thread reductions) at 24k and 1M; 7 files
-  TURBSPH_TEST_DEVICE=cuda timeout 120 python -m pytest -q -p no:cacheprovider tests/test_graph.py tests/test_turbulence.py tests/test_reductions.py \
-    > "$OUT/cuda_tests_s5d.log" 2>&1; echo "cuda tests rc=$?"; tail -2 "$OUT/cuda_tests_s5d.log"
-  run dam_break_method 60 sample_scenes/dam_break.toml
-  run dam_break_conventional 45 sample_scenes/dam_break.toml $OFF
-  for n in dam_break_method dam_break_conventional; do tail -1 "$R/$n/timings.csv" 2>/dev/null; done
-  (cd "$R" && tar -czf "$OUT/dam_break_runs.tgz" *.log */run.json */timings.csv)
+s5d)  # session 5, after the lost s5c call (no VTK needed: .gpu/b and the VTK wheel do not fit one call together): the sweep
+  # 24k-4M profiled, and the previous tree (.gpu/mid_tree.tar.gz: 4096-thread reductions) at 24k and 1M
   sw 200 speed_sweep_s5 --sizes 24k,250k,1M,4M --profile --min-seconds 0.8
   MID=$T/mid_tree; rm -rf "$MID"; mkdir -p "$MID" && tar -xzf .gpu/mid_tree.tar.gz -C "$MID"
   (cd "$MID" && PYTHONPATH=$MID:$T/vtk_site:$T/warp_site sw 100 speed_prev --sizes 24k,1M --profile --min-seconds 0.8) ;;
+s5e)  # CUDA tests of the fused walks, graphs and reductions; Table 1's dam pair (`turbsph run`, host loop); needs VTK
+  TURBSPH_TEST_DEVICE=cuda timeout 150 python -m pytest -q -p no:cacheprovider tests/test_graph.py tests/test_turbulence.py tests/test_reductions.py \
+    > "$OUT/cuda_tests_s5e.log" 2>&1; echo "cuda tests rc=$?"; tail -2 "$OUT/cuda_tests_s5e.log"
+  run dam_break_method 60 sample_scenes/dam_break.toml
+  run dam_break_conventional 45 sample_scenes/dam_break.toml $OFF
+  for n in dam_break_method dam_break_conventional; do tail -1 "$R/$n/timings.csv" 2>/dev/null; done
+  (cd "$R" && tar -czf "$OUT/dam_break_runs.tgz" *.log */run.json */timings.csv) ;;
 largest)  # LARGEST=N: the dam break with the full method at N particles (the direct probe of the card's capacity)
   ( while sleep 5; do nvidia-smi --query-gpu=memory.used --format=csv,noheader; done ) > "$OUT/largest_memory.txt" 2>&1 &
   timeout 540 python -m pipelines.cli bench speed --device cuda --sizes "$LARGEST" --variants method --loops host --min-seconds 0 \
