@@ -164,9 +164,10 @@ class Simulation:
         captured CUDA graph: on an H100 the frame level failed to instantiate
         and steps captured with the build in them went wrong), so the frame
         level exists on the CPU only and CUDA gets at most the step level.
-        Default: the host loop everywhere (the graph levels are opt-in until
-        the step level is verified on a GPU; docs/performance.md). Scenes with
-        emitters always use the host loop (emission is scheduled on the host).
+        Default: step graphs on CUDA (whole dam-break runs, method and
+        conventional, ran on them on an H100: docs/performance.md, Finding 3),
+        the host loop on the CPU. Scenes with emitters always use the host
+        loop (emission is scheduled on the host).
     neighbor_layout : str, optional
         Memory layout of the neighbour lists, 'particle-major' or 'slot-major'
         (solver/neighbors.py); default: slot-major on CUDA, particle-major on
@@ -180,8 +181,8 @@ class Simulation:
         self.scene = scene
         self.device = wp.get_device(device or default_device())
         self.profile = profile
-        if graph is None:
-            graph = False
+        if graph is None:  # CUDA: step graphs (verified over whole dam-break runs on an H100, docs/performance.md Finding 3)
+            graph = "step" if self.device.is_cuda else False
         if graph not in (True, False, "frame", "step"):
             raise ValueError(f"graph must be True, False, 'frame' or 'step', got {graph!r}")
         self.graph_requested = graph is not False

@@ -168,6 +168,9 @@ def test_step_graphs_never_capture_the_hash_grid_build():
     assert builds and not any(builds)
 
 
-def test_cuda_default_is_the_host_loop():
+def test_default_loop_is_step_graphs_on_cuda_and_the_host_loop_on_the_cpu():
     sim = Simulation(load_scene(SCENES / "quick.toml"), device=DEVICE)
-    assert not sim.use_graph
+    if sim.device.is_cuda:
+        assert sim.use_graph and sim.graph_level == sim.GRAPH_STEP
+    else:
+        assert not sim.use_graph
