@@ -8,7 +8,7 @@ million updates on one address: on an H100 that cost ~1.2 ms per PCISPH iteratio
    thread t reads t, t + threads, ...), keep a partial sum and maximum in registers, and
    add them into one of ``SLOTS`` partial slots (slot t mod SLOTS), so each address sees
    ~n / (16 SLOTS) atomics and the slots are updated in parallel;
-2. one thread folds the slots into the result and zeroes them for the next use.
+2. one thread per slot folds it into the result (SLOTS atomics) and zeroes it for the next use.
 
 On the CPU, Warp runs a launch on one thread in index order, so one reducing thread and
 one slot give exactly the old per-particle atomic order (bitwise the same sums).
@@ -82,21 +82,20 @@ def length_partials(
 @wp.kernel
 def fold_partials(partials: wp.array(dtype=float), slots: int, sum_out: wp.array(dtype=float), sum_index: int,
                   max_out: wp.array(dtype=float), max_index: int):
-    """One thread: sum_out[sum_index] += sum of the slots; max_out[max_index] = max(it, the slots' max); slots <- 0.
+    """One thread per slot: sum_out[sum_index] += its sum, max_out[max_index] = max(it, its max); the slot <- 0.
 
-    A negative index skips that output.
+    A negative index skips that output. (One thread looping over the slots was latency-bound: ~0.2 ms per
+    reduction at 24k on the H100.)
     """
-    total = float(0.0)
-    peak = float(0.0)
-    for s in range(slots):
-        total += partials[s]
-        peak = wp.max(peak, partials[slots + s])
-        partials[s] = 0.0
-        partials[slots + s] = 0.0
+    s = wp.tid()
+    total = partials[s]
+    peak = partials[slots + s]
+    partials[s] = 0.0
+    partials[slots + s] = 0.0
     if sum_index >= 0:
-        sum_out[sum_index] = sum_out[sum_index] + total
+        wp.atomic_add(sum_out, sum_index, total)
     if max_index >= 0:
-        max_out[max_index] = wp.max(max_out[max_index], peak)
+        wp.atomic_max(max_out, max_index, peak)
 
 
 class Reducer:
@@ -115,11 +114,11 @@ class Reducer:
         threads = reduction_threads(n, self.device)
         if threads:
             wp.launch(compression_partials, dim=threads, inputs=[rho, n, float(rest_density), threads, self.slots, self.partials], device=self.device)
-            wp.launch(fold_partials, dim=1, inputs=[self.partials, self.slots, stats, 0, stats, 1], device=self.device)
+            wp.launch(fold_partials, dim=self.slots, inputs=[self.partials, self.slots, stats, 0, stats, 1], device=self.device)
 
     def max_length(self, v: wp.array, n: int, out: wp.array) -> None:
         """out[0] = max(out[0], max |v[:n]|) over finite lengths (the CFL speed and force scales)."""
         threads = reduction_threads(n, self.device)
         if threads:
             wp.launch(length_partials, dim=threads, inputs=[v, n, threads, self.slots, self.partials], device=self.device)
-            wp.launch(fold_partials, dim=1, inputs=[self.partials, self.slots, out, -1, out, 0], device=self.device)
+            wp.launch(fold_partials, dim=self.slots, inputs=[self.partials, self.slots, out, -1, out, 0], device=self.device)

@@ -25,7 +25,8 @@ def test_bench_speed_writes_rows_that_add_up(tmp_path):
         assert r["bytes_per_particle"] > 0 and r["frame_sync_ms"] > 0 and r["snapshot_call_ms"] > 0 and r["snapshot_stall_ms"] >= 0
     conventional, method = rows
     assert not any("vorticity" in k for k in conventional["pass_ms_per_step"])
-    assert {"vorticity small (SSV)", "vorticity normal (SPH curl)", "vorticity large (instant kernels)"} <= set(method["pass_ms_per_step"])
+    assert {"vorticity large (instant kernels)", "vorticity small: 2H filter (SSV)", "neighbour walk: viscosity at t, SPH curl, div tau",
+            "vorticity evolution (Eq. 12)", "vorticity confinement (Eq. 6)"} <= set(method["pass_ms_per_step"])
     assert "| conventional | host |" in (tmp_path / "speed.md").read_text()
 
 

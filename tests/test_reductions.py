@@ -25,7 +25,7 @@ def test_compression_stats_any_thread_and_slot_count(n, threads, slots):
     partials = wp.zeros(2 * slots, dtype=float, device=DEVICE)
     stats = wp.array(np.array([0.25, 0.0], np.float32), device=DEVICE)  # the sum adds to what is there
     wp.launch(compression_partials, dim=threads, inputs=[wp.array(rho, device=DEVICE), n, RHO0, threads, slots, partials], device=DEVICE)
-    wp.launch(fold_partials, dim=1, inputs=[partials, slots, stats, 0, stats, 1], device=DEVICE)
+    wp.launch(fold_partials, dim=slots, inputs=[partials, slots, stats, 0, stats, 1], device=DEVICE)
     got = stats.numpy()
     assert got[0] == pytest.approx(0.25 + rel.sum(), rel=1e-5)
     assert got[1] == pytest.approx(rel.max(), rel=1e-6, abs=1e-12)
@@ -66,7 +66,7 @@ def test_max_length_skips_non_finite(threads, slots):
     partials = wp.zeros(2 * slots, dtype=float, device=DEVICE)
     out = wp.zeros(1, dtype=float, device=DEVICE)
     wp.launch(length_partials, dim=threads, inputs=[wp.array(v, dtype=wp.vec3, device=DEVICE), 333, threads, slots, partials], device=DEVICE)
-    wp.launch(fold_partials, dim=1, inputs=[partials, slots, out, -1, out, 0], device=DEVICE)
+    wp.launch(fold_partials, dim=slots, inputs=[partials, slots, out, -1, out, 0], device=DEVICE)
     assert out.numpy()[0] == pytest.approx(50.0, rel=1e-6)
     reducer = Reducer(DEVICE)
     reducer.max_length(wp.array(v[:300], dtype=wp.vec3, device=DEVICE), 300, out)  # keeps the larger earlier value
