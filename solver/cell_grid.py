@@ -20,8 +20,7 @@ up to pairs at distance r within float rounding (where W and grad W are zero any
 
 Build (once per step, never inside a captured CUDA graph, like ``HashGrid.build``): cell key per
 point, a stable radix sort of (key, index) pairs (so the order is deterministic), per-cell counts,
-an exclusive scan into ``first`` (C + 1 entries, ``first[C] = n``), and the positions gathered into
-slot order (``points``), so walks read candidates contiguously and without a dependent id load.
+and an exclusive scan into ``first`` (C + 1 entries, ``first[C] = n``).
 
 Walk loops are ``while`` loops: Warp's CPU code for ``for t in range(a, b)`` with run-time bounds was
 slower (the density kernel over the neighbour lists, timed alone: 4.7 ms with range(), 3.8 ms with while).
@@ -37,15 +36,10 @@ import warp as wp
 
 @wp.struct
 class CellGridView:
-    """What a kernel needs to walk the grid: ``ids[first[c]:first[c + 1]]`` are the points of cell c.
-
-    ``points[t]`` is the position of point ``ids[t]`` (copied at build), so a walk reads candidate
-    positions in slot order, without first loading the id (docs/performance.md, Finding 11).
-    """
+    """What a kernel needs to walk the grid: ``ids[first[c]:first[c + 1]]`` are the points of cell c."""
 
     first: wp.array(dtype=wp.int32)
     ids: wp.array(dtype=wp.int32)
-    points: wp.array(dtype=wp.vec3)
     lo: wp.vec3
     cell: float
     inv_cell: float
@@ -120,12 +114,6 @@ def cell_keys(x: wp.array(dtype=wp.vec3), g: CellGridView, keys: wp.array(dtype=
 
 
 @wp.kernel
-def gather_points(x: wp.array(dtype=wp.vec3), ids: wp.array(dtype=wp.int32), points: wp.array(dtype=wp.vec3)):
-    t = wp.tid()
-    points[t] = x[ids[t]]
-
-
-@wp.kernel
 def count_cells(keys: wp.array(dtype=wp.int32), counts: wp.array(dtype=wp.int32)):
     wp.atomic_add(counts, keys[wp.tid()], 1)
 
@@ -154,7 +142,7 @@ def cell_layout(lo, hi, radius: float, capacity: int, cells_per_radius: int = 1,
 def estimated_grid_bytes(lo, hi, radius: float, capacity: int, cells_per_radius: int = 1) -> int:
     """Device bytes of a CellGrid over [lo, hi] for ``capacity`` points (the memory pre-check)."""
     _, dims = cell_layout(lo, hi, radius, capacity, cells_per_radius)
-    return 4 * (2 * (math.prod(dims) + 1) + 4 * max(capacity, 1)) + 12 * max(capacity, 1)
+    return 4 * (2 * (math.prod(dims) + 1) + 4 * max(capacity, 1))
 
 
 class CellGrid:
@@ -193,8 +181,6 @@ class CellGrid:
         self.keys = wp.zeros(2 * self.capacity, dtype=wp.int32, device=device)  # radix sort: 2n of each
         self.values = wp.zeros(2 * self.capacity, dtype=wp.int32, device=device)
         self.view.ids = self.values
-        self.points = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
-        self.view.points = self.points
 
     def build(self, x: wp.array) -> None:
         """Sort the points x (all of them) into their cells.
@@ -214,7 +200,6 @@ class CellGrid:
         self.counts.zero_()
         wp.launch(count_cells, dim=n, inputs=[self.keys, self.counts], device=self.device)
         wp.utils.array_scan(self.counts, self.first, inclusive=False)
-        wp.launch(gather_points, dim=n, inputs=[x, self.values, self.points], device=self.device)
 
     def sorted_ids(self) -> wp.array:
         """The first ``count`` entries of ids: every point, in cell order (a view, valid until the next build)."""

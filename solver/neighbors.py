@@ -103,6 +103,7 @@ def image_active(s: int, xi: wp.vec3, radius: float, p: SphParams) -> bool:
 @wp.kernel
 def build_neighbor_list(
     grid: CellGridView,
+    source_x: wp.array(dtype=wp.vec3),
     query_x: wp.array(dtype=wp.vec3),
     radius: float,
     p: SphParams,
@@ -110,11 +111,10 @@ def build_neighbor_list(
     out: NeighborList,
     overflow: wp.array(dtype=wp.int32),
 ):
-    """Collect every grid point within ``radius`` of each query point (periodic images included)."""
+    """Collect every source point within ``radius`` of each query point (periodic images included)."""
     i = wp.tid()
     xi = query_x[i]
     ids = grid.ids
-    pts = grid.points
     r2 = radius * radius
     n = int(0)
     shifts = int(1)
@@ -129,10 +129,11 @@ def build_neighbor_list(
                     run = row_range(grid, q, r2, ky, kz)
                     t = run[0]
                     while t < run[1]:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
-                        d = q - pts[t]
+                        j = ids[t]
+                        d = q - source_x[j]
                         if wp.dot(d, d) < r2:
                             if n < out.max_count:
-                                out.index[i, n] = ids[t]
+                                out.index[i, n] = j
                             n += 1
                         t += 1
     if n > out.max_count:
@@ -198,12 +199,11 @@ class NeighborSearch:
     def build_grid(self, source_x: wp.array) -> None:
         self.grid.build(source_x)
 
-    def query(self, query_x: wp.array, n_query: int, params: SphParams) -> None:
-        """Lists of the grid's points (as of its last build) within the radius of ``query_x[:n_query]``."""
+    def query(self, source_x: wp.array, query_x: wp.array, n_query: int, params: SphParams) -> None:
         wp.launch(
             build_neighbor_list,
             dim=n_query,
-            inputs=[self.grid.view, query_x, self.radius, params, self.use_images, self.lists, self.overflow],
+            inputs=[self.grid.view, source_x, query_x, self.radius, params, self.use_images, self.lists, self.overflow],
             device=self.device,
         )
 

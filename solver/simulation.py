@@ -392,7 +392,7 @@ class Simulation:
             grid=self.bnd_nb.grid,
             layout=self.bnd_nb.layout,
         )
-        self_search.query(self.bx, nb, self.params)
+        self_search.query(self.bx, self.bx, nb, self.params)
         wp.launch(compute_boundary_psi, dim=nb, inputs=[self.bx, self_search.lists, self.params, self.bpsi], device=self.device)
         if int(self_search.overflow.numpy()[0]) > 0:
             raise SimulationError("boundary particles are sampled too densely (neighbour list overflow); check obstacle sizes against the spacing")
@@ -441,9 +441,9 @@ class Simulation:
         s, n = self.state, self.state.count
         if n == 0:
             return
-        self.fluid_nb.query(s.x, n, self.params)
+        self.fluid_nb.query(s.x, s.x, n, self.params)
         if self.has_boundary:
-            self.bnd_nb.query(s.x, n, self.params)
+            self.bnd_nb.query(self.bx, s.x, n, self.params)
 
     def _density(self):
         s = self.state

@@ -98,7 +98,7 @@ def test_neighbor_lists_equal_brute_force(periodic, layout):
     assert search.lists.index.strides == ((4, 4 * len(x)) if layout == "slot-major" else (4 * 128, 4))
     xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=DEVICE)
     search.build_grid(xa)
-    search.query(xa, len(x), _params(lo, hi, periodic))
+    search.query(xa, xa, len(x), _params(lo, hi, periodic))
     assert search.overflow.numpy()[0] == 0
     _brute_force_check(x, x, search.lists_numpy(len(x)), radius, lo, hi, periodic, rng)
 
@@ -124,7 +124,7 @@ def test_neighbors_outside_the_grid_box_and_at_twice_the_radius(radius_factor, c
                             grid=grid_owner.grid)
     xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=DEVICE)
     grid_owner.build_grid(xa)
-    search.query(xa, len(x), _params(lo, hi, (False, False, False)))
+    search.query(xa, xa, len(x), _params(lo, hi, (False, False, False)))
     assert search.overflow.numpy()[0] == 0
     got = search.lists_numpy(len(x))
     _brute_force_check(x, x, got, radius_factor * radius, lo, hi, (False,) * 3, rng, samples=400)
@@ -133,8 +133,7 @@ def test_neighbors_outside_the_grid_box_and_at_twice_the_radius(radius_factor, c
 
 
 def test_grid_sorts_points_by_cell_and_every_point_once():
-    """The grid's sorted ids are a permutation, in non-decreasing cell order (x fastest), stable within a cell;
-    ``points`` holds their positions in that order."""
+    """The grid's sorted ids are a permutation, in non-decreasing cell order (x fastest), stable within a cell."""
     from solver.cell_grid import CellGrid
 
     rng = np.random.default_rng(7)
@@ -152,7 +151,6 @@ def test_grid_sorts_points_by_cell_and_every_point_once():
     first = grid.first.numpy()
     assert first[0] == 0 and first[-1] == len(x)
     assert np.array_equal(np.diff(first), np.bincount(key, minlength=grid.num_cells))
-    assert np.array_equal(grid.points.numpy()[: len(x)], x[ids])  # positions copied into slot order
 
 
 def test_non_finite_positions_neither_crash_the_walk_nor_hide_other_neighbours():
@@ -168,7 +166,7 @@ def test_non_finite_positions_neither_crash_the_walk_nor_hide_other_neighbours()
     search = NeighborSearch(capacity=len(x), max_neighbors=128, radius=radius, periodic=False, device=DEVICE, bounds=(lo, hi))
     xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=DEVICE)
     search.build_grid(xa)
-    search.query(xa, len(x), _params(lo, hi, (False,) * 3))
+    search.query(xa, xa, len(x), _params(lo, hi, (False,) * 3))
     got = search.lists_numpy(len(x))
     finite = np.isfinite(x).all(axis=1)
     for i in np.nonzero(finite)[0][::5]:

@@ -45,7 +45,6 @@ def ssv_filter_velocity(
     xi = x[i]
     ui = vel[i]
     ids = grid.ids
-    pts = grid.points  # positions in slot order, as of the grid's build this step (x[ids[t]])
     acc = wp.vec3(0.0)
     # the filtered u u^T is symmetric: accumulate its diagonal and its upper triangle (xy, xz, yz)
     acc_diag = wp.vec3(0.0)
@@ -64,11 +63,12 @@ def ssv_filter_velocity(
                     run = row_range(grid, q, r2_max, ky, kz)
                     t = run[0]
                     while t < run[1]:  # not range(): see build_neighbor_list
-                        d = q - pts[t]
+                        j = ids[t]
+                        d = q - x[j]
                         r2 = wp.dot(d, d)
-                        if r2 < r2_max:  # ~1/2 of the walk's candidates lie outside h_e: no id or velocity load for them
+                        if r2 < r2_max:  # ~1/2 of the walk's candidates lie outside h_e: no velocity load for them
                             sw = filter_s(r2, r2_max)
-                            uj = vel[ids[t]]
+                            uj = vel[j]
                             acc += sw * uj
                             acc_diag += sw * wp.cw_mul(uj, uj)
                             acc_off += sw * wp.vec3(uj[0] * uj[1], uj[0] * uj[2], uj[1] * uj[2])
