@@ -1,4 +1,4 @@
-"""Where a frame's time goes beyond its steps (GPU measurement tool; docs/performance.md, Finding 11).
+"""Where a frame's time goes beyond its steps (GPU measurement tool; docs/performance.md, Finding 12).
 
     python -m pipelines.device_runs.frame_phases --sizes 24k,1M --json phases.json
 

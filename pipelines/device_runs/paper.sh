@@ -15,7 +15,7 @@
 #   bash pipelines/device_runs/paper.sh s5c      # 24k-4M profiled, then the largest dam break with the method (direct probe)
 #   bash pipelines/device_runs/paper.sh s5d      # the sweep 24k-4M, the previous tree at 24k/1M (no VTK needed)
 #   bash pipelines/device_runs/paper.sh s5e      # CUDA tests, Table 1's dam pair (needs VTK)
-#   bash pipelines/device_runs/paper.sh s5f      # slot-order grid positions before/after; frame phases (no VTK needed)
+#   bash pipelines/device_runs/paper.sh s5f      # this tree against .gpu/mid_tree.tar.gz; frame phases (no VTK needed)
 #   LARGEST=55000000 bash pipelines/device_runs/paper.sh largest   # the direct capacity probe
 #   LONG_TWO=1 LONG_WALL=540 ... long            # only the method's dam break and stream
 # Needs warp (.gpu/warp_device.sh) and the minimal VTK (.gpu/vtk_min.tar.xz: vtkCommonCore/DataModel/IOXML of the
@@ -140,8 +140,8 @@ s5e)  # CUDA tests of the fused walks, graphs and reductions; Table 1's dam pair
   run dam_break_conventional 45 sample_scenes/dam_break.toml $OFF
   for n in dam_break_method dam_break_conventional; do tail -1 "$R/$n/timings.csv" 2>/dev/null; done
   (cd "$R" && tar -czf "$OUT/dam_break_runs.tgz" *.log */run.json */timings.csv) ;;
-s5f)  # the grid's slot-order positions before/after (previous tree in .gpu/mid_tree.tar.gz), same call; where a frame's
-  # time goes beyond its steps (pipelines/device_runs/frame_phases.py)
+s5f)  # this tree against .gpu/mid_tree.tar.gz (in session 5: the slot-order grid points, Finding 11, measured neutral and
+  # reverted), same call; where a frame's time goes beyond its steps (pipelines/device_runs/frame_phases.py)
   sw 90 pts_new --sizes 24k,1M --loops graph,host --min-seconds 1
   MID=$T/mid_tree; rm -rf "$MID"; mkdir -p "$MID" && tar -xzf .gpu/mid_tree.tar.gz -C "$MID"
   (cd "$MID" && PYTHONPATH=$MID:$T/vtk_site:$T/warp_site sw 110 pts_old --sizes 24k,1M --loops graph,host --min-seconds 1)
