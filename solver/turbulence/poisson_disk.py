@@ -145,12 +145,6 @@ def _mark_active_cells(
 
 
 @wp.func
-def _axis_gap(v: float, cell_lo: float, cell_edge: float) -> float:
-    """Distance from coordinate v to the interval [cell_lo, cell_lo + cell_edge] (0 inside)."""
-    return wp.max(wp.max(cell_lo - v, v - (cell_lo + cell_edge)), 0.0)
-
-
-@wp.func
 def _far_from_samples(
     x: wp.vec3,
     has_sample: wp.array(dtype=wp.int32),
@@ -163,30 +157,16 @@ def _far_from_samples(
     k1: int,
     nc: wp.vec3i,
     r2: float,
-    lo: wp.vec3,
-    cell_edge: float,
 ) -> bool:
-    """Whether x is at least sqrt(r2) from every sample in cells [i0..i1]x[j0..j1]x[k0..k1].
-
-    A cell whose box lies farther than r from x cannot hold a conflicting sample (a sample lies inside
-    its cell), so it is skipped without a load: ~40 of the 125 cells remain. The skip test keeps a
-    1e-4 relative margin on r^2, far above float rounding, so the answer is exactly the full test's.
-    """
-    prune2 = r2 * 1.0001
+    """Whether x is at least sqrt(r2) from every sample in cells [i0..i1]x[j0..j1]x[k0..k1]."""
     for nk in range(k0, k1 + 1):
-        gz = _axis_gap(x[2], lo[2] + float(nk) * cell_edge, cell_edge)
         for nj in range(j0, j1 + 1):
-            gy = _axis_gap(x[1], lo[1] + float(nj) * cell_edge, cell_edge)
-            gyz = gy * gy + gz * gz
-            if gyz < prune2:
-                for ni in range(i0, i1 + 1):
-                    gx = _axis_gap(x[0], lo[0] + float(ni) * cell_edge, cell_edge)
-                    if gx * gx + gyz < prune2:
-                        n = _cell_linear(ni, nj, nk, nc)
-                        if has_sample[n] != 0:
-                            d = cell_sample[n] - x
-                            if wp.dot(d, d) < r2:
-                                return False
+            for ni in range(i0, i1 + 1):
+                n = _cell_linear(ni, nj, nk, nc)
+                if has_sample[n] != 0:
+                    d = cell_sample[n] - x
+                    if wp.dot(d, d) < r2:
+                        return False
     return True
 
 
@@ -235,7 +215,7 @@ def _throw_darts(
         v = _voxel_of(x, lo, voxel_size, nv)
         if occupied[_cell_linear(v[0], v[1], v[2], nv)] == 0:
             continue
-        ok = _far_from_samples(x, has_sample, cell_sample, i0, i1, j0, j1, k0, k1, nc, r2, lo, cell_edge)
+        ok = _far_from_samples(x, has_sample, cell_sample, i0, i1, j0, j1, k0, k1, nc, r2)
         if ok:
             cell_sample[c] = x
             has_sample[c] = 1
