@@ -1,6 +1,7 @@
 """The ``turbsph`` command line.
 
     turbsph run SCENE [--out DIR] [--device cpu|cuda] [--frames N] [--set key.path=value ...] [--overwrite] [--quiet] [--checkpoint-every N]
+                      [--step-loop auto|graph|host]
     turbsph run --resume RUN_DIR [--device cpu|cuda] [--quiet] [--checkpoint-every N]
     turbsph --version
 
@@ -76,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress display")
     run.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint (takes no SCENE, --out, --set, --frames)")
     run.add_argument("--checkpoint-every", type=int, default=10, metavar="N", help="write RUN_DIR/checkpoint.npz every N frames (default 10; 0: never)")
+    run.add_argument("--step-loop", choices=["auto", "graph", "host"], default="auto",
+                     help="auto (default: captured step graphs on CUDA, the host loop on the CPU), graph, or host")
     bench = sub.add_parser("bench", help="benchmarks: accuracy against references, speed, stability")
     bench_sub = bench.add_subparsers(dest="bench", parser_class=_Parser)
     from pipelines import bench_accuracy
@@ -343,7 +346,8 @@ def cmd_run(args) -> int:
     from vtk_io import FrameWriteError, FrameWriter, write_obstacles
 
     try:
-        sim = Simulation(scene, device=device) if ck is None else restore_simulation(ck, device=device)
+        graph = {"auto": None, "graph": True, "host": False}[args.step_loop]
+        sim = Simulation(scene, device=device, graph=graph) if ck is None else restore_simulation(ck, device=device, graph=graph)
     except (GeometryError, SimulationError, CheckpointError) as err:
         raise CliError(str(err)) from None
     except MemoryError:

@@ -192,11 +192,11 @@ def scene_of(ck: Checkpoint):
         raise CheckpointError(f"the scene stored in {ck.path} is no longer valid: {err}") from None
 
 
-def restore_simulation(ck: Checkpoint, *, device: Optional[str] = None, profile: bool = False):
+def restore_simulation(ck: Checkpoint, *, device: Optional[str] = None, profile: bool = False, graph=None):
     """A :class:`Simulation` of the checkpoint's scene with its state loaded, ready for ``advance_frame()``."""
     from .simulation import Simulation
 
-    sim = Simulation(scene_of(ck), device=device, profile=profile)
+    sim = Simulation(scene_of(ck), device=device, profile=profile, graph=graph)
     try:
         sim.load_state_dict(ck.arrays)
     except ValueError as err:

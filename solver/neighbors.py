@@ -191,7 +191,7 @@ class NeighborSearch:
         self.grid = grid
         self.lists = NeighborList()
         self.lists.count = wp.zeros(max(capacity, 1), dtype=wp.int32, device=device)
-        self.layout = layout or default_layout(device)
+        self.layout = default_layout(device) if layout is None else layout
         self.lists.index = allocate_index(max(capacity, 1), max_neighbors, self.layout, device)
         self.lists.max_count = max_neighbors
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)

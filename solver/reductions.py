@@ -117,7 +117,11 @@ class Reducer:
             wp.launch(fold_partials, dim=self.slots, inputs=[self.partials, self.slots, stats, 0, stats, 1], device=self.device)
 
     def max_length(self, v: wp.array, n: int, out: wp.array) -> None:
-        """out[0] = max(out[0], max |v[:n]|) over finite lengths (the CFL speed and force scales)."""
+        """out[0] = max(out[0], max |v[:n]|) over finite lengths (the CFL speed and force scales).
+
+        Non-finite entries are skipped (the old in-kernel maxima recorded an infinite |a| too, which then
+        stopped the run as a collapsed time step; now the drift's non-finite flag stops it, one step later).
+        """
         threads = reduction_threads(n, self.device)
         if threads:
             wp.launch(length_partials, dim=threads, inputs=[v, n, threads, self.slots, self.partials], device=self.device)

@@ -147,6 +147,22 @@ def test_good_run_exits_0_and_writes_the_series(good_run):
     assert not list(out.glob(".*tmp")), "no temporary files are left behind"
 
 
+def test_step_loop_graph_writes_the_frames_of_the_host_loop(good_run, tmp_path):
+    """``--step-loop graph`` (CPU: the frame as one captured graph) writes bitwise the default host loop's frames."""
+    import pyvista as pv
+
+    _, host_out = good_run
+    out = tmp_path / "graph"
+    proc = run_cli("run", QUICK, "--out", out, "--frames", "3", "--device", "cpu", "--step-loop", "graph", "--quiet")
+    assert proc.returncode == EXIT_OK, proc.stderr[-3000:]
+    assert json.loads((out / "run.json").read_text())["step_loop"] == "graph"
+    assert json.loads((host_out / "run.json").read_text())["step_loop"].startswith("host")
+    for i in range(4):
+        a, b = pv.read(out / f"quick_{i:06d}.vtu"), pv.read(host_out / f"quick_{i:06d}.vtu")
+        assert np.array_equal(a.points, b.points)
+        assert np.array_equal(a.point_data["velocity"], b.point_data["velocity"])
+
+
 def test_good_run_reports_progress_on_stderr(good_run):
     proc, _ = good_run
     progress = [line for line in proc.stderr.splitlines() if line.startswith("frame ")]
