@@ -145,7 +145,7 @@ def time_steps(sim, *, warmup_steps: int, batch: int, min_seconds: float) -> tup
 
 def measure_size(scene_path: str, *, target: int, variant: str, device: str, warmup_steps: int, batch: int,
                  min_seconds: float, profile: bool, overrides=(), graph=None, settle_frames: int = 0,
-                 neighbor_layout: str | None = None) -> dict:
+                 neighbor_layout: str | None = None, block_dim: int = 256) -> dict:
     """One row of the sweep: the scene at ``target`` particles, conventional or the full method.
 
     ``settle_frames``: whole frames run first (cell sorting, kernel regeneration included), so that the
@@ -164,7 +164,7 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
     pooled = dev.is_cuda and wp.is_mempool_enabled(dev)
     before = wp.get_mempool_used_mem_current(dev) if pooled else 0
     t0 = time.perf_counter()
-    sim = Simulation(scene, device=device, graph=graph, neighbor_layout=neighbor_layout)
+    sim = Simulation(scene, device=device, graph=graph, neighbor_layout=neighbor_layout, block_dim=block_dim)
     setup_s = time.perf_counter() - t0
     for _ in range(settle_frames):
         sim.advance_frame()
@@ -192,6 +192,7 @@ def measure_size(scene_path: str, *, target: int, variant: str, device: str, war
         "settle_frames": settle_frames,
         "sort_every": scene.solver.sort_every,
         "neighbor_layout": sim.fluid_nb.layout,
+        "block_dim": sim.block_dim,
         "simulated_seconds": sim.time,
     }
     if profile:
@@ -283,6 +284,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="extra scene override, e.g. solver.method=wcsph")
     ap.add_argument("--neighbor-layout", choices=("auto", "particle-major", "slot-major"), default="auto",
                     help="memory layout of the neighbour lists (default auto: slot-major on CUDA, particle-major on the CPU)")
+    ap.add_argument("--block-dim", type=int, default=256, help="CUDA threads per block of a step's per-particle kernels (default 256)")
     ap.add_argument("--json", help="write the rows here (JSON)")
     ap.add_argument("--markdown", help="write the table here (Markdown)")
 
@@ -313,6 +315,9 @@ def run_sweep(args) -> int:
     if args.settle_frames < 0:
         print(f"turbsph: error: --settle-frames {args.settle_frames}: must be >= 0", file=sys.stderr)
         return 2
+    if not (32 <= args.block_dim <= 1024 and args.block_dim % 32 == 0):
+        print(f"turbsph: error: --block-dim {args.block_dim}: must be a multiple of 32 in [32, 1024]", file=sys.stderr)
+        return 2
     rows = []
     for target in sizes:
         for variant, loop in [(v, lp) for v in variants for lp in loops]:
@@ -321,7 +326,8 @@ def run_sweep(args) -> int:
                 r = measure_size(args.scene, target=target, variant=variant, device=device, warmup_steps=args.warmup_steps, batch=args.batch,
                                  min_seconds=args.min_seconds, profile=args.profile and loop != "graph", overrides=args.overrides, graph=graph,
                                  settle_frames=args.settle_frames,
-                                 neighbor_layout=None if args.neighbor_layout == "auto" else args.neighbor_layout)
+                                 neighbor_layout=None if args.neighbor_layout == "auto" else args.neighbor_layout,
+                                 block_dim=args.block_dim)
             except (SimulationError, MemoryError, SceneError) as err:  # one size failing keeps the sweep going, and says why
                 print(f"{variant:12s} {target:>10,} particles  failed: {err}", file=sys.stderr, flush=True)
                 rows.append({"variant": variant, "target": target, "error": str(err)})

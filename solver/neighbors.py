@@ -199,12 +199,13 @@ class NeighborSearch:
     def build_grid(self, source_x: wp.array) -> None:
         self.grid.build(source_x)
 
-    def query(self, source_x: wp.array, query_x: wp.array, n_query: int, params: SphParams) -> None:
+    def query(self, source_x: wp.array, query_x: wp.array, n_query: int, params: SphParams, block_dim: int = 256) -> None:
         wp.launch(
             build_neighbor_list,
             dim=n_query,
             inputs=[self.grid.view, source_x, query_x, self.radius, params, self.use_images, self.lists, self.overflow],
             device=self.device,
+            block_dim=block_dim,
         )
 
     def lists_numpy(self, n: int) -> list[np.ndarray]:

@@ -173,14 +173,20 @@ class Simulation:
         (solver/neighbors.py); default: slot-major on CUDA, particle-major on
         the CPU. Both give the same neighbours in the same order, so the same
         frames; the choice is speed only.
+    block_dim : int
+        CUDA threads per block of the per-particle kernels of a step (Warp's
+        default 256). Speed only (docs/performance.md, Finding 13).
     """
 
     def __init__(self, scene: Scene, *, device: Optional[str] = None, profile: bool = False, graph: Union[bool, str, None] = None,
-                 neighbor_layout: Optional[str] = None):
+                 neighbor_layout: Optional[str] = None, block_dim: int = 256):
         wp.init()
         self.scene = scene
         self.device = wp.get_device(device or default_device())
         self.profile = profile
+        if not (isinstance(block_dim, int) and 32 <= block_dim <= 1024 and block_dim % 32 == 0):
+            raise ValueError(f"block_dim must be a multiple of 32 in [32, 1024], got {block_dim!r}")
+        self.block_dim = block_dim
         if graph is None:  # CUDA: step graphs (verified over whole dam-break runs on an H100, docs/performance.md Finding 3)
             graph = "step" if self.device.is_cuda else False
         if graph not in (True, False, "frame", "step"):
@@ -421,7 +427,7 @@ class Simulation:
         return passes
 
     def _launch(self, kernel, dim, inputs):
-        wp.launch(kernel, dim=dim, inputs=inputs, device=self.device)
+        wp.launch(kernel, dim=dim, inputs=inputs, device=self.device, block_dim=self.block_dim)
 
     def _time_step(self):
         s = self.state
@@ -441,9 +447,9 @@ class Simulation:
         s, n = self.state, self.state.count
         if n == 0:
             return
-        self.fluid_nb.query(s.x, s.x, n, self.params)
+        self.fluid_nb.query(s.x, s.x, n, self.params, self.block_dim)
         if self.has_boundary:
-            self.bnd_nb.query(self.bx, s.x, n, self.params)
+            self.bnd_nb.query(self.bx, s.x, n, self.params, self.block_dim)
 
     def _density(self):
         s = self.state

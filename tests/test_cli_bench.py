@@ -33,6 +33,7 @@ def test_bench_speed_writes_rows_that_add_up(tmp_path):
 def test_bench_speed_refuses_a_bad_size():
     assert_bad_input(run_cli("bench", "speed", "--device", "cpu", "--sizes", "lots"), "--sizes", "lots")
     assert_bad_input(run_cli("bench", "speed", "--device", "cpu", "--settle-frames", "-1"), "--settle-frames")
+    assert_bad_input(run_cli("bench", "speed", "--device", "cpu", "--block-dim", "33"), "--block-dim", "33")
 
 
 def test_bench_speed_settles_the_flow_before_timing(tmp_path):

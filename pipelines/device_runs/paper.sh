@@ -16,6 +16,7 @@
 #   bash pipelines/device_runs/paper.sh s5d      # the sweep 24k-4M, the previous tree at 24k/1M (no VTK needed)
 #   bash pipelines/device_runs/paper.sh s5e      # CUDA tests, Table 1's dam pair (needs VTK)
 #   bash pipelines/device_runs/paper.sh s5f      # this tree against .gpu/mid_tree.tar.gz; frame phases (no VTK needed)
+#   bash pipelines/device_runs/paper.sh s5g      # threads per block 256 / 64 / 128 (no VTK needed)
 #   LARGEST=55000000 bash pipelines/device_runs/paper.sh largest   # the direct capacity probe
 #   LONG_TWO=1 LONG_WALL=540 ... long            # only the method's dam break and stream
 # Needs warp (.gpu/warp_device.sh) and the minimal VTK (.gpu/vtk_min.tar.xz: vtkCommonCore/DataModel/IOXML of the
@@ -147,6 +148,8 @@ s5f)  # this tree against .gpu/mid_tree.tar.gz (in session 5: the slot-order gri
   (cd "$MID" && PYTHONPATH=$MID:$T/vtk_site:$T/warp_site sw 110 pts_old --sizes 24k,1M --loops graph,host --min-seconds 1)
   sw 90 pts_new_profiled --sizes 24k,1M --profile --min-seconds 0.8
   timeout 150 python -m pipelines.device_runs.frame_phases --sizes 24k,1M --frames 10 --json "$OUT/frame_phases.json" 2>&1 | grep '^{' ;;
+s5g)  # threads per block of a step's per-particle kernels: 256 (Warp's default), 64, 128, on step graphs
+  for bd in 256 64 128; do sw 60 blockdim_$bd --sizes 24k,1M --loops graph --min-seconds 0.6 --block-dim $bd; done ;;
 largest)  # LARGEST=N: the dam break with the full method at N particles (the direct probe of the card's capacity)
   ( while sleep 5; do nvidia-smi --query-gpu=memory.used --format=csv,noheader; done ) > "$OUT/largest_memory.txt" 2>&1 &
   timeout 540 python -m pipelines.cli bench speed --device cuda --sizes "$LARGEST" --variants method --loops host --min-seconds 0 \

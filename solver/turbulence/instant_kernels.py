@@ -214,9 +214,10 @@ def kernels_to_particles(
 class InstantKernels:
     """Instant kernels of one run: generation (per frame) and the large-scale vorticity (per step)."""
 
-    def __init__(self, *, params: SphParams, model, settings, capacity: int, periodic: bool, device):
+    def __init__(self, *, params: SphParams, model, settings, capacity: int, periodic: bool, device, block_dim: int = 256):
         self.params = params
         self.device = device
+        self.block_dim = block_dim  # CUDA threads per block of the per-particle launches
         self.radius = settings.kernel_radius_factor * model.support
         self.min_distance = settings.kernel_spacing_factor * self.radius
         self.use_images = 1 if periodic else 0
@@ -264,11 +265,11 @@ class InstantKernels:
         self.sum_u.zero_()
         self.sum_rho.zero_()
         self.sum_w.zero_()
-        wp.launch(kernel_average_sums, dim=n, inputs=[self.grid.id, c, x, vel, rho, p, im, r, self.sum_u, self.sum_rho, self.sum_w], device=self.device)
+        wp.launch(kernel_average_sums, dim=n, inputs=[self.grid.id, c, x, vel, rho, p, im, r, self.sum_u, self.sum_rho, self.sum_w], device=self.device, block_dim=self.block_dim)
         wp.launch(kernel_average_finish, dim=k, inputs=[self.sum_u, self.sum_rho, self.sum_w, p.rest_density, self.u, self.rho], device=self.device)
         wp.launch(kernel_vorticity, dim=k, inputs=[self.grid.id, c, self.u, self.rho, self.volume, p, im, r, self.symmetric, self.omega], device=self.device)
         wp.launch(kernel_direction, dim=k, inputs=[self.grid.id, c, self.omega, self.volume, p, im, r, self.direction], device=self.device)
-        wp.launch(kernels_to_particles, dim=n, inputs=[self.grid.id, c, self.omega, self.direction, x, p, im, r, omega_out, direction_out], device=self.device)
+        wp.launch(kernels_to_particles, dim=n, inputs=[self.grid.id, c, self.omega, self.direction, x, p, im, r, omega_out, direction_out], device=self.device, block_dim=self.block_dim)
 
     def centers_numpy(self) -> np.ndarray:
         return self.sampler.samples.numpy()[: self.count].copy()

@@ -67,7 +67,8 @@ class TurbulenceMethod:
             from .instant_kernels import InstantKernels
 
             self.kernels = InstantKernels(
-                params=sim.params, model=sim.model, settings=cfg.large, capacity=cap, periodic=any(sim.model.periodic), device=dev
+                params=sim.params, model=sim.model, settings=cfg.large, capacity=cap, periodic=any(sim.model.periodic), device=dev,
+                block_dim=sim.block_dim,
             )
             self.direction_large = wp.zeros(cap, dtype=wp.vec3, device=dev)
         self._dummy_vec = wp.zeros(1, dtype=wp.vec3, device=dev)  # stands in for a disabled scale's arrays
@@ -117,7 +118,7 @@ class TurbulenceMethod:
         return self.active and self.hermite_viscosity
 
     def _launch(self, kernel, dim, inputs):
-        wp.launch(kernel, dim=dim, inputs=inputs, device=self.sim.device)
+        wp.launch(kernel, dim=dim, inputs=inputs, device=self.sim.device, block_dim=self.sim.block_dim)
 
     def _velocity_at_t(self):
         s = self.sim.state
