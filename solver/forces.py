@@ -26,6 +26,18 @@ TERM_VISCOSITY = wp.constant(2)
 TERM_GRAVITY = wp.constant(4)
 
 
+@wp.func
+def viscosity_pair(ui: wp.vec3, uj: wp.vec3, rhoj: float, d: wp.vec3, g: wp.vec3, eps: float, p: SphParams) -> wp.vec3:
+    """Fluid neighbour j's share of a_i^v (the SPH Laplacian above); eps = 0.01 H^2."""
+    return (p.viscosity_coeff * p.mass / rhoj * wp.dot(ui - uj, d) / (wp.dot(d, d) + eps)) * g
+
+
+@wp.func
+def wall_viscosity_pair(ui: wp.vec3, psi_b: float, d: wp.vec3, g: wp.vec3, eps: float, p: SphParams) -> wp.vec3:
+    """Boundary particle b's share of the wall friction (u_b = 0, volume psi_b / rho0)."""
+    return (p.boundary_viscosity_coeff * psi_b / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
+
+
 @wp.kernel
 def compute_accelerations(
     x: wp.array(dtype=wp.vec3),
@@ -71,7 +83,7 @@ def compute_accelerations(
                     fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref
                     a -= p.mass * rij * (fw * fw * fw * fw) * g
             if include_viscosity != 0 and p.viscosity_coeff > 0.0:
-                a += (p.viscosity_coeff * p.mass / rho[j] * wp.dot(ui - u[j], d) / (wp.dot(d, d) + eps)) * g
+                a += viscosity_pair(ui, u[j], rho[j], d, g, eps, p)
         k += 1
     k = int(0)
     k_end = bnd.count[i]
@@ -82,7 +94,7 @@ def compute_accelerations(
         if include_pressure != 0:
             a -= bpsi[b] * pi_term * g
         if include_viscosity != 0 and p.boundary_viscosity_coeff > 0.0:
-            a += (p.boundary_viscosity_coeff * bpsi[b] / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
+            a += wall_viscosity_pair(ui, bpsi[b], d, g, eps, p)
         k += 1
     accel[i] = a
 

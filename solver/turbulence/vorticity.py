@@ -18,6 +18,7 @@ Confinement (Eq. 6, Steinhoff & Underhill 1994):
 import warp as wp
 
 from ..cell_grid import CellGridView, row_range, row_span
+from ..forces import viscosity_pair, wall_viscosity_pair
 from ..kernels import cubic_grad_w, filter_s
 from ..model import SphParams
 from ..neighbors import NeighborList, image_active, image_offset, pair_vector
@@ -157,7 +158,7 @@ def vorticity_walk(
             d = pair_vector(xi, x[j], p)
             g = cubic_grad_w(d, p.support)
             if fluid_viscosity:
-                visc += (p.viscosity_coeff * p.mass / rho[j] * wp.dot(ui - vel[j], d) / (wp.dot(d, d) + eps)) * g
+                visc += viscosity_pair(ui, vel[j], rho[j], d, g, eps, p)
             if do_curl != 0:
                 w += (p.mass / rho[j]) * wp.cross(ui - vel[j], g)
             if do_ssv != 0:
@@ -173,7 +174,7 @@ def vorticity_walk(
                 b = bnd.index[i, k]
                 d = pair_vector(xi, bx[b], p)
                 g = cubic_grad_w(d, p.support)
-                visc += (p.boundary_viscosity_coeff * bpsi[b] / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
+                visc += wall_viscosity_pair(ui, bpsi[b], d, g, eps, p)
                 k += 1
         accel_ext[i] = visc
     if do_curl != 0:
