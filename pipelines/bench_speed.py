@@ -294,7 +294,7 @@ def run_sweep(args) -> int:
 
     wp.config.quiet = True
     from solver.scene import SceneError
-    from solver.simulation import SimulationError, default_device
+    from solver.simulation import SimulationError, check_block_dim, default_device
 
     device = args.device or default_device()
     try:
@@ -315,8 +315,10 @@ def run_sweep(args) -> int:
     if args.settle_frames < 0:
         print(f"turbsph: error: --settle-frames {args.settle_frames}: must be >= 0", file=sys.stderr)
         return 2
-    if not (32 <= args.block_dim <= 1024 and args.block_dim % 32 == 0):
-        print(f"turbsph: error: --block-dim {args.block_dim}: must be a multiple of 32 in [32, 1024]", file=sys.stderr)
+    try:
+        check_block_dim(args.block_dim)
+    except ValueError as err:
+        print(f"turbsph: error: --block-dim {args.block_dim}: {err}", file=sys.stderr)
         return 2
     rows = []
     for target in sizes:

@@ -139,6 +139,13 @@ class StepStats:
     pass_seconds: dict = field(default_factory=dict)
 
 
+def check_block_dim(block_dim) -> int:
+    """``block_dim`` if it is a valid CUDA threads-per-block count (a multiple of 32 in [32, 1024]), else ValueError."""
+    if not (isinstance(block_dim, int) and 32 <= block_dim <= 1024 and block_dim % 32 == 0):
+        raise ValueError(f"block_dim must be a multiple of 32 in [32, 1024], got {block_dim!r}")
+    return block_dim
+
+
 class Simulation:
     """One SPH run on one device.
 
@@ -184,9 +191,7 @@ class Simulation:
         self.scene = scene
         self.device = wp.get_device(device or default_device())
         self.profile = profile
-        if not (isinstance(block_dim, int) and 32 <= block_dim <= 1024 and block_dim % 32 == 0):
-            raise ValueError(f"block_dim must be a multiple of 32 in [32, 1024], got {block_dim!r}")
-        self.block_dim = block_dim
+        self.block_dim = check_block_dim(block_dim)
         if graph is None:  # CUDA: step graphs (verified over whole dam-break runs on an H100, docs/performance.md Finding 3)
             graph = "step" if self.device.is_cuda else False
         if graph not in (True, False, "frame", "step"):

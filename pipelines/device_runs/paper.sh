@@ -49,6 +49,17 @@ sw() {  # sw LIMIT NAME ARGS...: `turbsph bench speed` on cuda (in the current t
   timeout "$lim" python -m pipelines.cli bench speed --device cuda --loops host "$@" --json "$OUT/$name.json" --markdown "$OUT/$name.md" \
     2>&1 | grep -v '^Module' | grep -E '^(conventional|method) ' ; echo "$name done"
 }
+largest_fit() {  # largest_fit SWEEP_JSON: the dam break that 85 % of min(card, 80 GB) holds at the largest method row's B/particle
+  python - "$1" <<'PY' 2>/dev/null | tail -1
+import json, sys
+import warp as wp
+rows = [r for r in json.load(open(sys.argv[1])) if r.get("variant") == "method" and "bytes_per_particle" in r]
+r = max(rows, key=lambda r: r["fluid_particles"])
+wp.config.quiet = True
+wp.init()
+print(int(0.85 * min(wp.get_device("cuda").total_memory, 80e9) / r["bytes_per_particle"]))
+PY
+}
 pick() {  # pick NAME FRAMES...: the run's records and the named frames, as a file list relative to $R
   local name=$1; shift
   (cd "$R" && ls "$name"/*.json "$name"/*.csv "$name"/*.vtp 2>/dev/null
@@ -157,16 +168,7 @@ largest)  # LARGEST=N: the dam break with the full method at N particles (the di
   kill %1 2>/dev/null; sort -n "$OUT/largest_memory.txt" | tail -1 ;;
 s5c)  # 24k-4M profiled; the largest dam break with the full method that 85 % of the card holds (measured B/particle)
   sw 200 speed_250k_4M --sizes 24k,250k,1M,4M --profile --min-seconds 0.8
-  LARGEST=${LARGEST:-$(python - "$OUT/speed_250k_4M.json" <<'PY' 2>/dev/null | tail -1
-import json, sys
-import warp as wp
-rows = [r for r in json.load(open(sys.argv[1])) if r.get("variant") == "method" and "bytes_per_particle" in r]
-r = max(rows, key=lambda r: r["fluid_particles"])
-wp.config.quiet = True
-wp.init()
-print(int(0.85 * min(wp.get_device("cuda").total_memory, 80e9) / r["bytes_per_particle"]))
-PY
-)}
+  LARGEST=${LARGEST:-$(largest_fit "$OUT/speed_250k_4M.json")}
   echo "largest probe: $LARGEST particles"
   ( while sleep 10; do nvidia-smi --query-gpu=memory.used --format=csv,noheader; done ) > "$OUT/largest_memory.txt" 2>&1 &
   timeout 400 python -m pipelines.cli bench speed --device cuda --sizes "$LARGEST" --variants method --loops host --min-seconds 0 \
@@ -204,18 +206,7 @@ PY
 sweep|rest)
   timeout 330 python -m pipelines.cli bench speed --device cuda --sizes "${SIZES:-24k,250k,1M,4M}" --loops "${LOOPS:-graph,host}" --profile --min-seconds 1.5 \
     --json "$OUT/speed_sweep.json" --markdown "$OUT/speed_sweep.md" 2>&1 | grep -v '^Module' | tail -45
-  # the largest dam break that fits an 80 GB card with the full method: 85 % of min(card, 80 GB) over the
-  # measured bytes per particle of the largest method row
-  LARGEST=${LARGEST:-$(python - "$OUT/speed_sweep.json" <<'PY' 2>/dev/null | tail -1
-import json, sys
-import warp as wp
-rows = [r for r in json.load(open(sys.argv[1])) if r.get("variant") == "method" and "bytes_per_particle" in r]
-r = max(rows, key=lambda r: r["fluid_particles"])
-wp.config.quiet = True
-wp.init()
-print(int(0.85 * min(wp.get_device("cuda").total_memory, 80e9) / r["bytes_per_particle"]))
-PY
-)}
+  LARGEST=${LARGEST:-$(largest_fit "$OUT/speed_sweep.json")}
   echo "largest probe: $LARGEST particles"
   [ "$LARGEST" != skip ] && timeout 200 python -m pipelines.cli bench speed --device cuda --sizes "$LARGEST" --variants method --min-seconds 0 --warmup-steps 1 --batch 2 \
     --json "$OUT/speed_largest.json" 2>&1 | grep -v '^Module' | tail -4
