@@ -33,6 +33,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Optional, Sequence
 
+from pipelines.bench import add_bench_commands, run_bench_command
 from pipelines.figure_cli import add_figure_commands, run_figure_command
 
 EXIT_OK = 0
@@ -79,23 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--checkpoint-every", type=int, default=10, metavar="N", help="write RUN_DIR/checkpoint.npz every N frames (default 10; 0: never)")
     run.add_argument("--step-loop", choices=["auto", "graph", "host"], default="auto",
                      help="auto (default: captured step graphs on CUDA, the host loop on the CPU), graph, or host")
-    bench = sub.add_parser("bench", help="benchmarks: accuracy against references, speed, stability")
-    bench_sub = bench.add_subparsers(dest="bench", parser_class=_Parser)
-    from pipelines import bench_accuracy
-
-    bench_accuracy.add_arguments(bench_sub.add_parser("accuracy", help="run time against error for the validation cases"))
-    from pipelines import bench_stability
-
-    from pipelines import bench_speed
-
-    bench_speed.add_arguments(bench_sub.add_parser("speed", help="particle-steps/s, per-pass time and memory per particle over scene sizes"))
-    from pipelines import bench_poisson
-
-    bench_poisson.add_arguments(bench_sub.add_parser("poisson", help="instant-kernel generation time against particle count (O(N) check)"))
-    from pipelines import bench_long_run
-
-    bench_long_run.add_arguments(bench_sub.add_parser("long-run", help="run a scene N steps; energy and health per frame"))
-    bench_stability.add_arguments(bench_sub.add_parser("stability", help="largest stable CFL per solver and turbulence setting; safe confinement range"))
+    add_bench_commands(sub, _Parser)
     add_figure_commands(sub)
     return parser
 
@@ -120,26 +105,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return cmd_run(args)
         if args.command in ("figure", "analyze"):
             return run_figure_command(args)
-        if args.command == "bench" and getattr(args, "bench", None) == "accuracy":
-            from pipelines import bench_accuracy
-
-            return bench_accuracy.run(args)
-        if args.command == "bench" and getattr(args, "bench", None) == "speed":
-            from pipelines import bench_speed
-
-            return bench_speed.run_sweep(args)
-        if args.command == "bench" and getattr(args, "bench", None) == "poisson":
-            from pipelines import bench_poisson
-
-            return bench_poisson.run_from_args(args)
-        if args.command == "bench" and getattr(args, "bench", None) == "long-run":
-            from pipelines import bench_long_run
-
-            return bench_long_run.run_from_args(args)
-        if args.command == "bench" and getattr(args, "bench", None) == "stability":
-            from pipelines import bench_stability
-
-            return bench_stability.run_from_args(args)
+        if args.command == "bench" and getattr(args, "bench", None):
+            return run_bench_command(args)
         parser.print_help()
         return EXIT_OK
     except CliError as err:

@@ -731,7 +731,49 @@ class Simulation:
 
     @property
     def particle_count(self) -> int:
+        """Fluid particles now."""
         return self.state.count
+
+    # ------------------------------------------------------------------ the public API benchmarks and analyses use
+
+    @property
+    def capacity(self) -> int:
+        """Particle slots allocated (emitters fill them)."""
+        return self.state.capacity
+
+    @property
+    def boundary_count(self) -> int:
+        """Boundary (wall and obstacle) particles."""
+        return int(len(self.boundary_x))
+
+    @property
+    def step_count(self) -> int:
+        """Steps taken since the start of the run (one host read)."""
+        return int(self.state.step_count.numpy()[0])
+
+    @property
+    def neighbor_layout(self) -> str:
+        """'particle-major' or 'slot-major' (the neighbour lists' memory layout)."""
+        return self.fluid_nb.layout
+
+    @property
+    def instant_kernels(self):
+        """The large scale's instant kernels (solver/turbulence/instant_kernels.py), or None when k_L = 0."""
+        return self.turbulence.kernels
+
+    def regenerate_instant_kernels(self, seed: int) -> None:
+        """New instant kernels over the current particles (Sec. 4.2), as a frame start does; no-op without a large scale."""
+        if self.turbulence.kernels is not None:
+            self.turbulence.kernels.regenerate(self.state.x, self.state.count, seed=seed)
+
+    def begin_free_run(self) -> None:
+        """Let :meth:`run_steps` step freely: no frame-time clamp, and this frame's instant kernels in place."""
+        self.state.frame_end.assign(np.array([1.0e30], dtype=np.float64))
+        self.turbulence.start_frame(self.frame_index)
+
+    def estimated_device_bytes(self) -> int:
+        """Device memory this run's arrays take (the pre-check's estimate)."""
+        return estimated_bytes(self.capacity, self.boundary_count, self.scene)
 
     def advance_frame(self) -> None:
         """Step until the next output time (frame_index + 1) / frame_rate, then check the run's health."""
