@@ -34,22 +34,20 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 from pipelines.bench import add_bench_commands, run_bench_command
-from pipelines.figure_cli import add_figure_commands, run_figure_command
+from pipelines.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_OUTPUT,
+    EXIT_TERMINATED,
+    EXIT_UNSTABLE,
+    CliError,
+    OneLineParser,
+)
+from pipelines.figure_cli import add_analyze_command, add_figure_command, run_figure_command
 
-EXIT_OK = 0
-EXIT_INTERNAL = 1
-EXIT_BAD_INPUT = 2
-EXIT_UNSTABLE = 3
-EXIT_OUTPUT = 4
-EXIT_INTERRUPTED = 130
-
-
-class CliError(Exception):
-    """A user-facing error with its exit code."""
-
-    def __init__(self, message: str, code: int = EXIT_BAD_INPUT):
-        super().__init__(message)
-        self.code = code
+_Parser = OneLineParser  # the parser class of every subcommand (usage errors: one line, exit 2)
 
 
 def _version() -> str:
@@ -59,15 +57,8 @@ def _version() -> str:
         return "0.1.0+source"
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2
-        raise CliError(f"{self.prog}: {message}")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="turbsph", description="SPH water simulation with multi-scale turbulence (Warp).")
-    parser.add_argument("--version", action="version", version=f"turbsph {_version()}")
-    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+def add_run_command(sub) -> None:
+    """Register ``run`` on the CLI's subparsers ``sub``."""
     run = sub.add_parser("run", help="simulate a scene and write a VTK series")
     run.add_argument("scene", nargs="?", help="scene file (TOML), e.g. sample_scenes/dam_break.toml (none with --resume)")
     run.add_argument("--out", help="run folder (default: the scene's output.directory, else runs/<name>)")
@@ -80,9 +71,6 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--checkpoint-every", type=int, default=10, metavar="N", help="write RUN_DIR/checkpoint.npz every N frames (default 10; 0: never)")
     run.add_argument("--step-loop", choices=["auto", "graph", "host"], default="auto",
                      help="auto (default: captured step graphs on CUDA, the host loop on the CPU), graph, or host")
-    add_bench_commands(sub, _Parser)
-    add_figure_commands(sub)
-    return parser
 
 
 def _one_line(text: object) -> str:
@@ -101,12 +89,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         warnings.showwarning = _show_warning
     try:
         args = parser.parse_args(argv)
-        if args.command == "run":
-            return cmd_run(args)
-        if args.command in ("figure", "analyze"):
-            return run_figure_command(args)
-        if args.command == "bench" and getattr(args, "bench", None):
-            return run_bench_command(args)
+        if args.command in COMMANDS:
+            return COMMANDS[args.command][1](args)
         parser.print_help()
         return EXIT_OK
     except CliError as err:
@@ -521,8 +505,34 @@ def _write_run_record(out: Path, scene, sim, device: str, code: int, last_good: 
         pass
 
 
-if __name__ == "__main__":
-    # run the importable copy of this module, so that its exception classes are the ones other modules import
-    from pipelines import cli as _cli
+# ------------------------------------------------------------------ the command table
 
-    sys.exit(_cli.main())
+
+def _run_bench(args) -> int:
+    """``turbsph bench NAME ...``; ``turbsph bench`` alone prints the CLI's help."""
+    if not getattr(args, "bench", None):
+        build_parser().print_help()
+        return EXIT_OK
+    return run_bench_command(args)
+
+
+# The CLI's subcommands: name -> (register it on the subparsers, run a parsed command -> exit code).
+COMMANDS = {
+    "run": (add_run_command, cmd_run),
+    "bench": (lambda sub: add_bench_commands(sub, _Parser), _run_bench),
+    "figure": (add_figure_command, run_figure_command),
+    "analyze": (add_analyze_command, run_figure_command),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="turbsph", description="SPH water simulation with multi-scale turbulence (Warp).")
+    parser.add_argument("--version", action="version", version=f"turbsph {_version()}")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    for register, _ in COMMANDS.values():
+        register(sub)
+    return parser
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -3,8 +3,10 @@
     turbsph figure NAME RUN_DIR [RUN_DIR_B ...] [--out FILE] [--frames 0,1,2,3] [--pdf] [--panel-size WxH] [--cmap NAME]
     turbsph analyze RUN_DIR [RUN_DIR ...] [--out DIR] [--frames ...] [--bins N]
 
-``pipelines.cli`` registers them with :func:`add_figure_commands` and hands a
-parsed ``figure`` / ``analyze`` command to :func:`run_figure_command`. Nothing
+``pipelines.cli``'s command table registers them with :func:`add_figure_command`
+and :func:`add_analyze_command` and hands a parsed ``figure`` / ``analyze``
+command to :func:`run_figure_command`; errors are :class:`pipelines.errors.CliError`
+(this module does not import ``pipelines.cli``). Nothing
 heavy (numpy, VTK, matplotlib) is imported until a verb runs, and nothing here
 writes into a run folder: outputs go where ``--out`` says, by default into the
 current folder.
@@ -15,6 +17,8 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+
+from pipelines.errors import EXIT_BAD_INPUT, EXIT_OUTPUT, CliError
 
 FIGURES = {
     # name: (run folders it takes, what it shows)
@@ -28,22 +32,9 @@ FIGURES = {
 RUN_COUNTS = {"figure3": 2, "figure4": 1, "figure5": 1, "figure7": 2, "figure8": 2}
 
 
-def _cli_error(message: str, code: int | None = None) -> Exception:
-    """A ``pipelines.cli.CliError`` (exit 2, bad input, unless ``code`` says otherwise).
-
-    Under ``python -m pipelines.cli`` the running CLI is ``__main__``, a second copy of
-    ``pipelines.cli`` whose ``main()`` catches only its own ``CliError``; the error is then
-    an instance of both classes, so whichever copy runs catches it. Imported late because
-    ``pipelines.cli`` imports this module.
-    """
-    import pipelines.cli as cli
-
-    error_class = cli.CliError
-    main = sys.modules.get("__main__")
-    running = getattr(main, "CliError", None)
-    if getattr(getattr(main, "__spec__", None), "name", None) == "pipelines.cli" and running not in (None, error_class):
-        error_class = type("CliError", (running, error_class), {})
-    return error_class(message, cli.EXIT_BAD_INPUT if code is None else code)
+def _cli_error(message: str, code: int = EXIT_BAD_INPUT) -> CliError:
+    """A :class:`pipelines.errors.CliError` (exit 2, bad input, unless ``code`` says otherwise)."""
+    return CliError(message, code)
 
 
 def frame_list(text: str) -> list[int]:
@@ -70,6 +61,12 @@ def panel_size(text: str) -> tuple[int, int]:
 
 def add_figure_commands(subparsers) -> None:
     """Register ``figure`` and ``analyze`` on an argparse subparsers object (``ArgumentParser.add_subparsers()``)."""
+    add_figure_command(subparsers)
+    add_analyze_command(subparsers)
+
+
+def add_figure_command(subparsers) -> None:
+    """Register ``figure`` on an argparse subparsers object."""
     listing = "\n".join(f"  {name:8s} {runs}: {what}" for name, (runs, what) in FIGURES.items())
     figure = subparsers.add_parser(
         "figure", help="make one of the paper's figures (or Table 1) from run folders",
@@ -83,6 +80,10 @@ def add_figure_commands(subparsers) -> None:
     figure.add_argument("--pdf", action="store_true", help="also write a PDF beside the PNG (for print)")
     figure.add_argument("--panel-size", type=panel_size, metavar="WxH", help="pixels per panel, e.g. 360x240")
     figure.add_argument("--cmap", help="matplotlib colour map for figure3/4/5 (default jet: blue low, red high, as the paper)")
+
+
+def add_analyze_command(subparsers) -> None:
+    """Register ``analyze`` on an argparse subparsers object."""
     analyze = subparsers.add_parser(
         "analyze", help="kinetic energy, enstrophy per scale, vorticity histograms (CSV + PNG)",
         description="Kinetic energy, enstrophy per vorticity scale and vorticity-magnitude histograms over time "
@@ -99,7 +100,7 @@ def run_figure_command(args) -> int:
 
     Raises
     ------
-    pipelines.cli.CliError
+    pipelines.errors.CliError
         Bad input (exit 2: missing run folder, frame or field) or unwritable output (exit 4).
     """
     from .analysis import PipelineError
@@ -117,17 +118,11 @@ def run_figure_command(args) -> int:
     except PipelineError as err:
         raise _cli_error(str(err)) from None
     except OSError as err:
-        raise _cli_error(f"cannot write {err.filename or 'the output'}: {err.strerror or err}", _exit_output()) from None
+        raise _cli_error(f"cannot write {err.filename or 'the output'}: {err.strerror or err}", EXIT_OUTPUT) from None
     for path in written:
         print(path)
     sys.stdout.flush()
     return 0
-
-
-def _exit_output() -> int:
-    from pipelines.cli import EXIT_OUTPUT
-
-    return EXIT_OUTPUT
 
 
 def _analyze(args) -> list[Path]:

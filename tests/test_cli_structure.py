@@ -1,0 +1,57 @@
+"""The CLI's module structure: one error class in ``pipelines.errors``, no import circle, one command table."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_figure_verbs_do_not_import_the_cli():
+    """``pipelines.figure_cli`` takes CliError from ``pipelines.errors``, not from ``pipelines.cli`` (no circle).
+
+    Broken on purpose (``import pipelines.cli`` added to figure_cli): fails.
+    """
+    code = "import sys, pipelines.figure_cli; sys.exit(1 if 'pipelines.cli' in sys.modules else 0)"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, "pipelines.figure_cli imports pipelines.cli" + proc.stderr
+
+
+def test_one_error_class_and_the_exit_codes():
+    """Both modules raise the one ``pipelines.errors.CliError``; the exit codes are the README's.
+
+    Broken on purpose (a second ``class CliError`` in figure_cli): fails.
+    """
+    from pipelines import cli, errors, figure_cli
+
+    assert cli.CliError is errors.CliError is figure_cli.CliError
+    assert (errors.EXIT_OK, errors.EXIT_INTERNAL, errors.EXIT_BAD_INPUT, errors.EXIT_UNSTABLE, errors.EXIT_OUTPUT,
+            errors.EXIT_INTERRUPTED, errors.EXIT_TERMINATED) == (0, 1, 2, 3, 4, 130, 143)
+    assert not hasattr(figure_cli, "_exit_output")
+
+
+def test_every_subcommand_comes_from_the_command_table():
+    """The parser's verbs are exactly ``cli.COMMANDS``; each dispatches through its entry.
+
+    Broken on purpose (``figure`` registered outside the table): fails.
+    """
+    from pipelines import cli
+
+    parser = cli.build_parser()
+    verbs = next(a for a in parser._actions if a.dest == "command").choices
+    assert list(verbs) == list(cli.COMMANDS) == ["run", "bench", "figure", "analyze"]
+    with pytest.raises(cli.CliError) as caught:
+        cli.COMMANDS["figure"][1](parser.parse_args(["figure", "figure5", str(REPO / "no_such_run")]))
+    assert caught.value.code == cli.EXIT_BAD_INPUT and "no such run folder" in str(caught.value)
+
+
+def test_figure_error_under_python_m_is_one_line():
+    """``python -m pipelines.cli figure ...`` (cli is ``__main__``) still catches the verb's CliError: exit 2, one line."""
+    proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "figure", "figure5", "no_such_run"], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr == "turbsph: error: no_such_run: no such run folder\n"
