@@ -202,3 +202,120 @@ def restore_simulation(ck: Checkpoint, *, device: Optional[str] = None, profile:
     except ValueError as err:
         raise CheckpointError(f"checkpoint {ck.path} does not fit its scene: {err}") from None
     return sim
+
+
+# ---------------------------------------------------------------------------------------------
+# The state of a Simulation as named host arrays, and back
+
+
+def simulation_state_dict(sim) -> dict[str, np.ndarray]:
+    """Everything a later step reads, as host numpy arrays keyed ``group.name`` (a checkpoint).
+
+    Per-particle arrays are cut at the particle count; device scalars keep their dtype, so
+    :func:`load_simulation_state` restores the run bit for bit on the same device. Derived arrays
+    (neighbour lists, pressure-solver scratch, computed vorticity) are not stored: every step rebuilds
+    them before reading them. The arrays are the ones :class:`~solver.state.State` lists, the emitters'
+    bookkeeping, the turbulence method's carried vorticity and the instant kernels.
+    """
+    s, n = sim.state, sim.state.count
+    out: dict[str, np.ndarray] = {}
+    for name in s.VEC3_FIELDS + s.FLOAT_FIELDS + ("ids",):
+        out[f"state.{name}"] = getattr(s, name).numpy()[:n].copy()
+    for name in s.SCALAR_FIELDS:
+        out[f"state.{name}"] = getattr(s, name).numpy().copy()
+    out["sim.frame_index"] = np.array(sim.frame_index, dtype=np.int64)
+    out["sim.count"] = np.array(n, dtype=np.int64)
+    out["sim.capacity"] = np.array(s.capacity, dtype=np.int64)
+    out["sim.boundary_sha256"] = np.frombuffer(sim.boundary.sha256(), dtype=np.uint8).copy()
+    src = sim.sources
+    out["emitter.emitted"] = np.array(src.emitted, dtype=np.int64)
+    out["emitter.removed"] = np.array(src.removed, dtype=np.int64)
+    out["emitter.next_id"] = np.array(src.next_id, dtype=np.int64)
+    out["emitter.capacity_reached"] = np.array(src.capacity_reached, dtype=np.bool_)
+    out["emitter.next_time"] = np.array([so.next_time for so in src.sources], dtype=np.float64)
+    for name, arr in sim.turbulence.carried_arrays().items():
+        out[f"turbulence.carried.{name}"] = arr.numpy()[:n].copy()
+    ik = sim.turbulence.kernels
+    if ik is not None:
+        k = ik.count
+        out["kernels.count"] = np.array(k, dtype=np.int64)
+        out["kernels.generations"] = np.array(ik.generations, dtype=np.int64)
+        out["kernels.centers"] = ik.sampler.samples.numpy()[:k].copy()
+        out["kernels.volume"] = ik.volume.numpy()[:k].copy()
+    return out
+
+
+def load_simulation_state(sim, data) -> None:
+    """Restore a :func:`simulation_state_dict` into ``sim`` (built from the same scene).
+
+    Everything is checked before anything is written. Raises ValueError with a one-line message when
+    the data does not fit (other capacity, boundary, emitters, vorticity scales or instant kernels).
+    """
+
+    def get(key):
+        try:
+            return np.asarray(data[key])
+        except KeyError:
+            raise ValueError(f"checkpoint lacks {key!r}") from None
+
+    s = sim.state
+    capacity, n = int(get("sim.capacity")), int(get("sim.count"))
+    if capacity != s.capacity:
+        raise ValueError(f"checkpoint capacity {capacity} differs from this scene's {s.capacity} particles")
+    if not 0 <= n <= capacity:
+        raise ValueError(f"checkpoint particle count {n} is outside 0..{capacity}")
+    if get("sim.boundary_sha256").tobytes() != sim.boundary.sha256():
+        raise ValueError("the boundary particles differ from the checkpoint's (a mesh file or the geometry code changed)")
+    next_time = get("emitter.next_time")
+    if len(next_time) != len(sim.sources.sources):
+        raise ValueError(f"checkpoint has {len(next_time)} emitters, the scene {len(sim.sources.sources)}")
+    carried_arrays = sim.turbulence.carried_arrays()
+    scales = sorted(k.rsplit(".", 1)[1] for k in data.keys() if k.startswith("turbulence.carried."))
+    if scales != sorted(carried_arrays):
+        raise ValueError(f"checkpoint vorticity scales {scales} differ from the scene's {sorted(carried_arrays)}")
+    ik = sim.turbulence.kernels
+    if ("kernels.count" in data.keys()) != (ik is not None):
+        raise ValueError("checkpoint and scene disagree on instant kernels (turbulence.large.k)")
+
+    def per_particle(key, dtype, width):
+        a = get(key)
+        shape = (n, width) if width else (n,)
+        if a.shape != shape or a.dtype != dtype:
+            raise ValueError(f"checkpoint array {key!r} has shape {a.shape} {a.dtype}, expected {shape} {np.dtype(dtype)}")
+        out = np.zeros((capacity,) + shape[1:], dtype=dtype)
+        out[:n] = a
+        return out
+
+    staged = {name: per_particle(f"state.{name}", np.float32, 3) for name in s.VEC3_FIELDS}
+    staged.update({name: per_particle(f"state.{name}", np.float32, 0) for name in s.FLOAT_FIELDS})
+    staged["ids"] = per_particle("state.ids", np.int32, 0)
+    scalars = {}
+    for name in s.SCALAR_FIELDS:
+        a, want = get(f"state.{name}"), getattr(s, name)
+        if a.shape != tuple(want.shape) or a.dtype != want.numpy().dtype:
+            raise ValueError(f"checkpoint scalar {name!r} has shape {a.shape} {a.dtype}, expected {tuple(want.shape)} {want.numpy().dtype}")
+        scalars[name] = a
+    carried = {name: per_particle(f"turbulence.carried.{name}", np.float32, 3) for name in carried_arrays}
+    if ik is not None:
+        k = int(get("kernels.count"))
+        centers, volume = get("kernels.centers"), get("kernels.volume")
+        if not 0 <= k <= ik.capacity or centers.shape != (k, 3) or volume.shape != (k,):
+            raise ValueError(f"checkpoint instant kernels ({k}) do not fit this scene's capacity {ik.capacity}")
+
+    # everything checked: write the device arrays
+    for name, arr in staged.items():
+        getattr(s, name).assign(arr)
+    for name, arr in scalars.items():
+        getattr(s, name).assign(arr)
+    s.count = n
+    for name, arr in carried.items():
+        carried_arrays[name].assign(arr)
+    src = sim.sources
+    src.emitted, src.removed, src.next_id = int(get("emitter.emitted")), int(get("emitter.removed")), int(get("emitter.next_id"))
+    src.capacity_reached = bool(get("emitter.capacity_reached"))
+    for so, t in zip(src.sources, next_time):
+        so.next_time = float(t)
+    if ik is not None:
+        ik.restore(k, int(get("kernels.generations")), centers, volume)
+    sim.frame_index = int(get("sim.frame_index"))
+    sim.health.reset_overflow()

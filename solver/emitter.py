@@ -53,12 +53,12 @@ def emitted_by(em: Emitter, spacing: float, t: float) -> int:
     return layer * (int(math.floor((t_end - em.start) * em.speed / spacing + 1e-9)) + 1)
 
 
-def required_capacity(scene: Scene, initial_count: int) -> int:
-    """Slots for the initial fluid plus everything the emitters can emit over the run."""
+def required_capacity(scene: Scene, initial_count: int, spacing: float) -> int:
+    """Slots for the initial fluid plus everything the emitters can emit over the run (``spacing``: the model's d)."""
     if scene.particles.capacity:
         return scene.particles.capacity
     t_end = scene.output.frames / scene.output.frame_rate
-    return initial_count + sum(emitted_by(em, scene.particles.spacing, t_end) for em in scene.emitters)
+    return initial_count + sum(emitted_by(em, spacing, t_end) for em in scene.emitters)
 
 
 @wp.kernel
@@ -143,11 +143,17 @@ class _Source:
 class ParticleSources:
     """Emission and removal for one simulation; host bookkeeping of emitted / removed totals."""
 
-    def __init__(self, scene: Scene, state, device):
+    @staticmethod
+    def bytes_per_particle(scene: Scene) -> int:
+        """Device bytes per slot: the outflow compaction's keep mask and slots, where the scene has an open face."""
+        return 2 * 4 if (scene.domain.open_faces or scene.domain.open_top) else 0
+
+    def __init__(self, scene: Scene, spacing: float, state, device):
         self.scene = scene
+        self.spacing = spacing
         self.state = state
         self.device = device
-        d = scene.particles.spacing
+        d = spacing
         self.sources: list[_Source] = []
         for em in scene.emitters:
             pts = disk_lattice(em.center, em.unit_direction, em.radius, d)
@@ -211,7 +217,7 @@ class ParticleSources:
             wp.launch(
                 enforce_nozzle,
                 dim=s.count,
-                inputs=[s.x, s.v_half, wp.vec3(*em.center), wp.vec3(*em.unit_direction), em.radius + 0.25 * self.scene.particles.spacing, nozzle_length, wp.vec3(*src.velocity)],
+                inputs=[s.x, s.v_half, wp.vec3(*em.center), wp.vec3(*em.unit_direction), em.radius + 0.25 * self.spacing, nozzle_length, wp.vec3(*src.velocity)],
                 device=self.device,
             )
 

@@ -18,6 +18,13 @@ from .scene import Scene
 
 WALL_LAYERS = 2  # lattice layers sampled for the domain walls
 VISCOSITY_DIM_FACTOR = 2.0 * (3 + 2)  # 2(d+2), d = 3: Monaghan's SPH Laplacian for a physical viscosity
+FLUID_NEIGHBORS_AT_2D = 96  # list capacity per particle at H = 2d (33 on the rest lattice)
+BOUNDARY_SELF_NEIGHBORS_AT_2D = 128  # boundary-boundary lists (psi_b), denser surface sampling
+
+
+def list_capacity(support_factor: float, at_2d: int = FLUID_NEIGHBORS_AT_2D) -> int:
+    """Neighbour-list capacity for support H = support_factor x spacing (scales with (H / 2d)^3)."""
+    return int(at_2d * (support_factor / 2.0) ** 3)
 
 
 @wp.struct
@@ -63,6 +70,7 @@ class Model:
     periodic: tuple
     open_lo: tuple = (False, False, False)
     open_hi: tuple = (False, False, False)
+    support_factor: float = 2.0  # H / d
 
     @staticmethod
     def from_scene(scene: Scene) -> "Model":
@@ -93,6 +101,7 @@ class Model:
             periodic=scene.domain.periodic_mask(),
             open_lo=scene.domain.open_mask()[0],
             open_hi=scene.domain.open_mask()[1],
+            support_factor=scene.particles.support_factor,
         )
 
     def params(self) -> SphParams:
@@ -119,6 +128,16 @@ class Model:
     @property
     def particle_volume(self) -> float:
         return self.mass / self.rest_density
+
+    @property
+    def neighbor_capacity(self) -> int:
+        """Fluid-fluid (and fluid-boundary) neighbour-list capacity per particle at this support."""
+        return list_capacity(self.support_factor)
+
+    @property
+    def boundary_self_capacity(self) -> int:
+        """Boundary-boundary neighbour-list capacity (psi_b), denser surface sampling."""
+        return list_capacity(self.support_factor, BOUNDARY_SELF_NEIGHBORS_AT_2D)
 
 
 def expected_max_speed(scene: Scene) -> float:

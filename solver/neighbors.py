@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 
 from .cell_grid import CellGrid, CellGridView, row_range, row_span
-from .model import SphParams
+from .model import BOUNDARY_SELF_NEIGHBORS_AT_2D, FLUID_NEIGHBORS_AT_2D, SphParams, list_capacity  # noqa: F401 (re-exported)
 
 
 @wp.struct
@@ -81,6 +81,18 @@ def image_needed(s: int, axis: int, xi: wp.vec3, radius: float, p: SphParams) ->
 
 
 @wp.func
+def image_count(use_images: int) -> int:
+    """Images a walk visits: the point itself, or all 27 shifts where an axis is periodic.
+
+    Every periodic-aware walk is ``for s in range(image_count(use_images)): if image_active(s, xi, r, p):
+    q = xi + image_offset(s, p)`` (only the images within r of a periodic face are walked)."""
+    n = int(1)
+    if use_images != 0:
+        n = 27
+    return n
+
+
+@wp.func
 def image_offset(s: int, p: SphParams) -> wp.vec3:
     """Shift of image s in 0..26; s = 0 is the particle itself (no shift)."""
     c = (s + 13) % 27
@@ -117,10 +129,7 @@ def build_neighbor_list(
     ids = grid.ids
     r2 = radius * radius
     n = int(0)
-    shifts = int(1)
-    if use_images != 0:
-        shifts = 27
-    for s in range(shifts):
+    for s in range(image_count(use_images)):
         if image_active(s, xi, radius, p):
             q = xi + image_offset(s, p)
             span = row_span(grid, q, radius)
@@ -140,15 +149,6 @@ def build_neighbor_list(
         wp.atomic_max(overflow, 0, n)
         n = out.max_count
     out.count[i] = n
-
-
-FLUID_NEIGHBORS_AT_2D = 96  # list capacity per particle at H = 2d (33 on the rest lattice)
-BOUNDARY_SELF_NEIGHBORS_AT_2D = 128  # boundary-boundary lists (psi_b), denser surface sampling
-
-
-def list_capacity(support_factor: float, at_2d: int = FLUID_NEIGHBORS_AT_2D) -> int:
-    """Neighbour-list capacity for support H = support_factor x spacing (scales with (H / 2d)^3)."""
-    return int(at_2d * (support_factor / 2.0) ** 3)
 
 
 class NeighborSearch:

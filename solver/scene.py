@@ -325,9 +325,16 @@ class TurbulenceSettings:
         _check(self.hermite_threshold >= 0.0, "hermite_threshold", "must be >= 0")
         _check(0.0 <= self.epsilon <= 5.0, "epsilon", f"must be in [0, 5], got {self.epsilon}")
 
+    def active_scales(self) -> tuple[str, ...]:
+        """The vorticity scales this scene computes, in the order large, normal, small: epsilon > 0 and k > 0
+        (the one place this rule is written)."""
+        if self.epsilon <= 0:
+            return ()
+        return tuple(name for name in ("large", "normal", "small") if getattr(self, name).k > 0)
+
     @property
     def any_vorticity(self) -> bool:
-        return self.epsilon > 0 and (self.large.k > 0 or self.normal.k > 0 or self.small.k > 0)
+        return bool(self.active_scales())
 
 
 ShapeName = Literal["box", "sphere", "cylinder", "mesh"]

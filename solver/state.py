@@ -17,6 +17,12 @@ class State:
     dt, dt_prev [s], max_speed [m/s], max_accel [m/s^2], frame_end [s] float64, flags int32[4].
     """
 
+    #: arrays a checkpoint stores (everything a later step reads): per-particle vec3, per-particle float, device scalars
+    VEC3_FIELDS = ("x", "v_half", "v_half_prev", "u", "accel", "accel_prev")
+    FLOAT_FIELDS = ("rho", "pressure")
+    SCALAR_FIELDS = ("sim_time", "step_count", "frame_end", "dt", "dt_prev", "max_speed", "max_accel", "flags", "last_step")
+    BYTES_PER_PARTICLE = 12 * len(VEC3_FIELDS) + 4 * len(FLOAT_FIELDS) + 4  # + ids
+
     def __init__(self, capacity: int, device):
         self.capacity = int(capacity)
         self.count = 0
@@ -53,9 +59,6 @@ class State:
         self.ids.assign(_pad(ids.astype(np.int32), self.capacity))
         speed = float(np.linalg.norm(v, axis=1).max()) if n else 0.0
         self.max_speed.assign(np.array([speed], dtype=np.float32))
-
-    def bytes_per_particle(self) -> int:
-        return 6 * 12 + 2 * 4 + 4
 
 
 def _pad(a: np.ndarray, capacity: int) -> np.ndarray:

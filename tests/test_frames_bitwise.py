@@ -28,7 +28,7 @@ if str(HERE) not in sys.path:
 from devices import DEVICE  # noqa: E402
 from solver.scene import load_scene  # noqa: E402
 from solver.simulation import Simulation  # noqa: E402
-from validation_cases import SCENES  # noqa: E402
+from paths import SCENES  # noqa: E402
 
 RECORD = HERE / "data" / "frame_hashes.json"
 

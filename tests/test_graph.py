@@ -12,7 +12,7 @@ import warp as wp
 from solver.scene import load_scene
 from solver.simulation import Simulation, SimulationError
 from devices import DEVICE
-from validation_cases import SCENES
+from paths import SCENES
 
 EXACT = DEVICE == "cpu"
 
@@ -50,7 +50,7 @@ def test_slot_major_lists_give_the_particle_major_frames():
     frames = []
     for layout in ("particle-major", "slot-major"):
         sim = Simulation(load_scene(SCENES / "quick.toml", METHOD), device=DEVICE, neighbor_layout=layout)
-        assert sim.fluid_nb.layout == sim.bnd_nb.layout == layout
+        assert sim.fluid_nb.layout == sim.boundary.search.layout == layout
         for _ in range(2):
             sim.advance_frame()
         frames.append(sim.frame())

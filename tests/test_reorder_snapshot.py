@@ -9,7 +9,7 @@ from solver.simulation import Simulation
 from vtk_io import FrameWriteError, FrameWriter
 from vtk_io.reader import grid_arrays, read_vtu
 from devices import DEVICE
-from validation_cases import SCENES
+from paths import SCENES
 
 METHOD = ["turbulence.hermite=true", "turbulence.large.k=1", "turbulence.normal.k=1", "turbulence.small.k=0.05"]
 

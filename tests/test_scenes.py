@@ -8,7 +8,7 @@ import pytest
 from solver.emitter import disk_lattice, emission_rate, emitted_by
 from solver.scene import CONVENTIONAL_OVERRIDES, load_scene
 from solver.simulation import Simulation
-from validation_cases import SCENES
+from paths import SCENES
 
 FIGURE_FRAMES = {"stream": [50, 77, 87, 100, 103, 117, 147, 150, 177], "dam_break": [50, 100, 150], "dam_break_sphere": [50, 100, 150]}
 CONVENTIONAL = list(CONVENTIONAL_OVERRIDES)

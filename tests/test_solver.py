@@ -5,7 +5,7 @@ import pytest
 
 from solver.scene import SceneError, load_scene
 from solver.simulation import Simulation
-from validation_cases import SCENES
+from paths import SCENES
 
 
 @pytest.mark.parametrize("target", [0.01, 0.003])
@@ -170,7 +170,7 @@ def test_fluid_squeezed_against_an_obstacle_is_reported():
 
     from solver.scene import load_scene
     from solver.simulation import Simulation
-    from validation_cases import SCENES
+    from paths import SCENES
 
     flush = ['obstacles=[{shape="box", lo=[0.28, 0.0, 0.0], hi=[0.4, 0.2, 0.24]}]']
     with _w.catch_warnings(record=True) as caught:

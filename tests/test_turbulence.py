@@ -9,7 +9,7 @@ from test_cli import run_cli
 from solver.scene import CONVENTIONAL_OVERRIDES, load_scene
 from solver.simulation import Simulation
 from solver.turbulence.hermite import HERMITE_BASIS, hermite_weights
-from validation_cases import SCENES
+from paths import SCENES
 
 
 def test_hermite_basis_at_half_step():
@@ -34,19 +34,17 @@ def _set_velocity(sim, fn):
     return x, u
 
 
-def _walk(sim, omega_normal=None, tau=None, u_prime=None, force_sgs=None, omega_small=None):
-    """The solver's fused neighbour walk (vorticity_walk) with only the curl and/or the SSV part on."""
+def _walk(sim, omega_normal=None, tau=None, u_prime=None, omega_small=None):
+    """The solver's fused neighbour walk (vorticity_walk) generated with only the curl and/or the SSV part on."""
     from solver.turbulence.vorticity import vorticity_walk
 
-    vec1 = wp.zeros(1, dtype=wp.vec3, device=DEVICE)
     ssv = tau is not None
+    b = sim.boundary
     wp.launch(
-        vorticity_walk,
+        vorticity_walk(False, omega_normal is not None, ssv),
         dim=sim.state.count,
-        inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, sim.bx, sim.bpsi, sim.bnd_nb.lists, sim.params,
-                0, int(omega_normal is not None), int(ssv), tau if ssv else wp.zeros(1, dtype=wp.mat33, device=DEVICE),
-                u_prime if ssv else vec1, vec1, omega_normal if omega_normal is not None else vec1,
-                force_sgs if ssv else vec1, omega_small if ssv else vec1],
+        inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, b.x, b.psi, b.lists, sim.params,
+                tau, u_prime, None, omega_normal, omega_small],
         device=DEVICE,
     )
 
@@ -69,19 +67,19 @@ def test_sph_curl_of_a_shear_flow_is_exact():
 
 
 def test_ssv_tensor_matches_algorithm_1_and_vanishes_for_uniform_flow():
-    from solver.turbulence.vorticity import ssv_filter_velocity
+    from solver.turbulence.ssv import ssv_filter_velocity
 
     sim = Simulation(_lattice_scene(), device=DEVICE)
     sim._neighbors()
     sim._density()
     n, cap = sim.state.count, sim.state.capacity
-    arrays = {k: wp.zeros(cap, dtype=t, device=DEVICE) for k, t in [("ub", wp.vec3), ("up", wp.vec3), ("tau", wp.mat33), ("f", wp.vec3), ("w", wp.vec3)]}
+    arrays = {k: wp.zeros(cap, dtype=t, device=DEVICE) for k, t in [("up", wp.vec3), ("tau", wp.mat33), ("w", wp.vec3)]}
     he, alpha = 2 * sim.model.support, 0.4
 
     def run():
         grid, im = sim.fluid_nb.grid.view, sim.fluid_nb.use_images
-        wp.launch(ssv_filter_velocity, n, inputs=[grid, sim.state.x, sim.state.u, sim.params, im, he, alpha, arrays["ub"], arrays["up"], arrays["tau"]], device=DEVICE)
-        _walk(sim, tau=arrays["tau"], u_prime=arrays["up"], force_sgs=arrays["f"], omega_small=arrays["w"])
+        wp.launch(ssv_filter_velocity, n, inputs=[grid, sim.state.x, sim.state.u, sim.params, im, he, alpha, arrays["up"], arrays["tau"]], device=DEVICE)
+        _walk(sim, tau=arrays["tau"], u_prime=arrays["up"], omega_small=arrays["w"])
         return {k: v.numpy()[:n] for k, v in arrays.items()}
 
     _set_velocity(sim, lambda x: np.tile([1.0, 0.5, 0.0], (len(x), 1)))
@@ -99,7 +97,7 @@ def test_ssv_tensor_matches_algorithm_1_and_vanishes_for_uniform_flow():
         S = np.where(r2 < 1, (1 - r2) ** 3, 0.0)
         ubar = (1 - alpha) * u[i] + alpha * (S @ u) / S.sum()
         tau = (1 - alpha) * uu[i] + alpha * np.tensordot(S, uu, axes=1) / S.sum() - np.outer(ubar, ubar)
-        assert np.allclose(r["ub"][i], ubar, atol=2e-4) and np.allclose(r["tau"][i], tau, atol=2e-4)
+        assert np.allclose(u[i] - r["up"][i], ubar, atol=2e-4) and np.allclose(r["tau"][i], tau, atol=2e-4)  # u_bar = u - u'
     # the filter removes part of the short wave: u' is a fraction of u, tau != 0, omega_S along z
     assert 0.01 < np.abs(r["up"][:, 0]).max() < 0.5
     assert np.abs(r["tau"][:, 0, 0]).max() > 1e-4

@@ -1,0 +1,11 @@
+"""Pressure solvers, each a pass provider owning its scratch: WCSPH (Tait) and PCISPH."""
+
+from .pcisph import PCISPHSolver
+from .wcsph import WCSPHSolver
+
+SOLVERS = {"wcsph": WCSPHSolver, "pcisph": PCISPHSolver}
+
+
+def solver_class(method: str):
+    """The pressure-solver class of ``solver.method``."""
+    return SOLVERS[method]

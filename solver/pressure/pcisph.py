@@ -107,3 +107,117 @@ def pcisph_loop_continue(
         totals[3] = mean
         totals[4] = peak
     keep_iterating[0] = go
+
+
+class PCISPHSolver:
+    """Predictive-corrective incompressible SPH (Solenthaler & Pajarola 2009) as a pass provider.
+
+    Owns its scratch (x*, rho*, a_np, a_p and the error sums). Its pressure pass iterates on the host
+    (reading the error after each iteration) or, on the graph path, in a device-side loop
+    (``wp.capture_while``) whose counters :meth:`read_device_totals` reads back once per frame.
+    """
+
+    name = "pcisph"
+    sound_speed = 0.0
+
+    def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool):
+        from ..forces import TERM_GRAVITY, TERM_VISCOSITY
+
+        n, dev = state.capacity, state.device
+        self.cfg = scene.solver.pcisph
+        self.model = model
+        self.state, self.params, self.fluid, self.boundary = state, params, fluid, boundary
+        self.reducer, self.launch, self.stats = reducer, launch, stats
+        self.terms_nonpressure = (int(TERM_VISCOSITY) if viscosity_in_forces else 0) | int(TERM_GRAVITY)
+        self.x_pred = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.rho_pred = wp.zeros(n, dtype=float, device=dev)
+        self.accel_np = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.accel_p = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.error_stats = wp.zeros(2, dtype=float, device=dev)
+        self.iteration = self.keep_iterating = self.totals = None
+        self.last = (0, 0.0, 0.0)  # iterations, mean and peak compression of the last solve
+
+    @staticmethod
+    def bytes_per_particle(scene) -> int:
+        return 40  # x*, rho*, a_np, a_p
+
+    def passes(self, device_loops: bool = False) -> list:
+        """Non-pressure forces, then the pressure iteration (host loop, or device loop on the graph path)."""
+        solve = self.solve_device_loop if device_loops else self.solve
+        return [("non-pressure forces", self.forces_nonpressure), ("pressure (PCISPH)", solve)]
+
+    def initial_pressure(self) -> None:
+        """PCISPH starts from zero pressure."""
+
+    def enable_device_loop(self) -> None:
+        """The device-side loop counters of the graph path."""
+        dev = self.state.device
+        self.iteration = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.keep_iterating = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.totals = wp.zeros(5, dtype=float, device=dev)
+
+    def forces_nonpressure(self) -> None:
+        from ..forces import compute_accelerations
+
+        s, b = self.state, self.boundary
+        self.launch(compute_accelerations, s.count,
+                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.terms_nonpressure, self.accel_np])
+        self.reducer.max_length(self.accel_np, s.count, s.max_accel)
+
+    def predict_correct(self) -> None:
+        """One iteration's launches: predict x*, rho*, correct p (error into ``error_stats``), a_p."""
+        from ..forces import pressure_accelerations
+
+        s, n, b = self.state, self.state.count, self.boundary
+        clamp = 1 if self.cfg.clamp_negative_pressure else 0
+        self.error_stats.zero_()
+        self.launch(predict_positions, n, [s.x, s.v_half, self.accel_np, self.accel_p, s.dt, self.x_pred])
+        self.launch(correct_pressure, n,
+                    [self.x_pred, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure])
+        self.reducer.compression_stats(self.rho_pred, n, self.model.rest_density, self.error_stats)
+        self.launch(pressure_accelerations, n, [s.x, self.rho_pred, s.pressure, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.accel_p])
+
+    def solve(self) -> None:
+        """Iterate until the mean compression < max_density_error and the peak < max_peak_density_error (host test)."""
+        s, n, cfg = self.state, self.state.count, self.cfg
+        s.pressure.zero_()
+        self.accel_p.zero_()
+        iterations = 0
+        mean_err = max_err = 0.0
+        for it in range(cfg.max_iterations):
+            self.predict_correct()
+            iterations = it + 1
+            if iterations >= cfg.min_iterations:
+                es = self.error_stats.numpy()
+                mean_err, max_err = float(es[0]) / max(n, 1), float(es[1])
+                if mean_err < cfg.max_density_error and max_err < cfg.max_peak_density_error:
+                    break
+        self.launch(add_arrays, n, [self.accel_np, self.accel_p, s.accel])
+        self.stats.pressure_iterations += iterations
+        self.stats.max_density_error = max(self.stats.max_density_error, mean_err)
+        self.last = (iterations, mean_err, max_err)
+
+    def _device_iteration(self) -> None:
+        cfg, n = self.cfg, self.state.count
+        self.predict_correct()
+        self.launch(pcisph_loop_continue, 1,
+                    [self.error_stats, n, cfg.min_iterations, cfg.max_iterations, cfg.max_density_error, cfg.max_peak_density_error,
+                     self.iteration, self.totals, self.keep_iterating])
+
+    def solve_device_loop(self) -> None:
+        """:meth:`solve` with the convergence test on the device (graph path)."""
+        s, n = self.state, self.state.count
+        s.pressure.zero_()
+        self.accel_p.zero_()
+        self.launch(pcisph_loop_start, 1, [self.iteration, self.keep_iterating])
+        wp.capture_while(self.keep_iterating, self._device_iteration)
+        self.launch(add_arrays, n, [self.accel_np, self.accel_p, s.accel])
+
+    def read_device_totals(self, frame_end: bool) -> None:
+        """Fold the device loop's counters into the host stats (once per frame or run_steps call)."""
+        totals = self.totals.numpy()
+        self.stats.pressure_iterations += int(round(float(totals[0])))
+        if frame_end:
+            self.stats.max_density_error = max(self.stats.max_density_error, float(totals[1]))
+            self.last = (int(totals[2]), float(totals[3]), float(totals[4]))
+        self.totals.zero_()

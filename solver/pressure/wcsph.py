@@ -30,3 +30,55 @@ def tait_params(*, rest_density: float, speed_of_sound: float, exponent: float, 
     tp.background_pressure = background_pressure
     tp.clamp_negative = 1 if clamp_negative else 0
     return tp
+
+
+class WCSPHSolver:
+    """Weakly compressible SPH: the Tait equation, then one force pass (pressure + viscosity + gravity).
+
+    A pass provider: :meth:`passes` returns the step's pressure and force passes. It owns no
+    per-particle scratch (the pressure lives in the state).
+    """
+
+    name = "wcsph"
+
+    def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool):
+        from ..forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY
+        from ..model import expected_max_speed
+
+        ws = scene.solver.wcsph
+        self.sound_speed = ws.speed_of_sound or 10.0 * expected_max_speed(scene)
+        self.tait = tait_params(rest_density=model.rest_density, speed_of_sound=self.sound_speed, exponent=ws.exponent,
+                                background_pressure=ws.background_pressure, clamp_negative=ws.clamp_negative_pressure)
+        self.state, self.params, self.fluid, self.boundary = state, params, fluid, boundary
+        self.reducer, self.launch, self.stats = reducer, launch, stats
+        self.terms = int(TERM_PRESSURE) | (int(TERM_VISCOSITY) if viscosity_in_forces else 0) | int(TERM_GRAVITY)
+
+    @staticmethod
+    def bytes_per_particle(scene) -> int:
+        return 0
+
+    def passes(self, device_loops: bool = False) -> list:
+        """Tait pressure, then a_t (its max |a| feeds the next step's dt)."""
+        return [("pressure (Tait)", self.equation_of_state), ("forces", self.forces)]
+
+    def initial_pressure(self) -> None:
+        """The pressure of the initial densities (frame 0 carries real fields)."""
+        self.equation_of_state()
+
+    def equation_of_state(self) -> None:
+        s = self.state
+        self.launch(tait_pressure, s.count, [s.rho, self.tait, s.pressure])
+
+    def forces(self) -> None:
+        from ..forces import compute_accelerations
+
+        s, b = self.state, self.boundary
+        self.launch(compute_accelerations, s.count,
+                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.terms, s.accel])
+        self.reducer.max_length(s.accel, s.count, s.max_accel)
+
+    def read_device_totals(self, frame_end: bool) -> None:
+        """Nothing iterates on the device."""
+
+    def enable_device_loop(self) -> None:
+        """Nothing iterates on the device."""

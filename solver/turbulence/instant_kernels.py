@@ -21,7 +21,7 @@ import warp as wp
 
 from ..kernels import cubic_grad_w, cubic_w
 from ..model import SphParams
-from ..neighbors import image_active, image_offset
+from ..neighbors import image_active, image_count, image_offset
 from .poisson_disk import PoissonDiskSampler
 
 
@@ -49,10 +49,7 @@ def kernel_average_sums(
     xi = x[i]
     ui = vel[i]
     ri = rho[i]
-    shifts = int(1)
-    if use_images != 0:
-        shifts = 27
-    for s in range(shifts):
+    for s in range(image_count(use_images)):
         if image_active(s, xi, h_large, p):
             q = xi + image_offset(s, p)
             for k in wp.hash_grid_query(kernel_grid, q, h_large):
@@ -95,10 +92,7 @@ def kernel_volumes(
     k = wp.tid()
     c = centers[k]
     s_w = float(0.0)
-    shifts = int(1)
-    if use_images != 0:
-        shifts = 27
-    for s in range(shifts):
+    for s in range(image_count(use_images)):
         if image_active(s, c, h_large, p):
             q = c + image_offset(s, p)
             for l in wp.hash_grid_query(kernel_grid, q, h_large):
@@ -126,10 +120,7 @@ def kernel_vorticity(
     rk = rho_large[k]
     uk = u_large[k] / (rk * rk)
     w = wp.vec3(0.0)
-    shifts = int(1)
-    if use_images != 0:
-        shifts = 27
-    for s in range(shifts):
+    for s in range(image_count(use_images)):
         if image_active(s, c, h_large, p):
             q = c + image_offset(s, p)
             for l in wp.hash_grid_query(kernel_grid, q, h_large):
@@ -159,10 +150,7 @@ def kernel_direction(
     c = centers[k]
     mk = wp.length(omega[k])
     eta = wp.vec3(0.0)
-    shifts = int(1)
-    if use_images != 0:
-        shifts = 27
-    for s in range(shifts):
+    for s in range(image_count(use_images)):
         if image_active(s, c, h_large, p):
             q = c + image_offset(s, p)
             for l in wp.hash_grid_query(kernel_grid, q, h_large):
@@ -192,10 +180,7 @@ def kernels_to_particles(
     so = wp.vec3(0.0)
     sn = wp.vec3(0.0)
     sw = float(0.0)
-    shifts = int(1)
-    if use_images != 0:
-        shifts = 27
-    for s in range(shifts):
+    for s in range(image_count(use_images)):
         if image_active(s, xi, h_large, p):
             q = xi + image_offset(s, p)
             for k in wp.hash_grid_query(kernel_grid, q, h_large):
@@ -273,3 +258,17 @@ class InstantKernels:
 
     def centers_numpy(self) -> np.ndarray:
         return self.sampler.samples.numpy()[: self.count].copy()
+
+    def restore(self, count: int, generations: int, centers: np.ndarray, volume: np.ndarray) -> None:
+        """Put back checkpointed kernels (centres and volumes) and rebuild their hash grid."""
+        self.count = int(count)
+        self.generations = int(generations)
+        self.sampler.count.assign(np.array([self.count], dtype=np.int32))
+        if self.count:
+            pad = np.zeros((self.sampler.capacity, 3), dtype=np.float32)
+            pad[: self.count] = centers
+            self.sampler.samples.assign(pad)
+            vol = np.zeros(self.capacity, dtype=np.float32)
+            vol[: self.count] = volume
+            self.volume.assign(vol)
+            self.grid.build(self.sampler.samples[: self.count], self.radius)

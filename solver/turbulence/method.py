@@ -20,9 +20,9 @@ from typing import Callable
 import warp as wp
 
 from .hermite import velocity_at_t
-from .vorticity import ScaleState, apply_external_force, confine_all, evolve_all, ssv_filter_velocity, vorticity_walk
-
-SCALES = ("large", "normal", "small")
+from .evolution import ScaleState
+from .ssv import ssv_filter_velocity
+from .vorticity import SCALES, apply_external_force, confine_walk, evolve_walk, vorticity_walk
 
 
 class _Scale:
@@ -33,59 +33,68 @@ class _Scale:
         z = lambda: wp.zeros(capacity, dtype=wp.vec3, device=device)  # noqa: E731
         self.computed = z()
         self.carried = z()
-        self.carried_next = z()  # committed into carried by confine_all, per particle (no host-side swap:
+        self.carried_next = z()  # committed into carried by the confinement walk, per particle (no host-side swap:
         # a captured graph replays fixed array addresses, so a swap made while capturing would never happen again)
 
 
 class TurbulenceMethod:
-    """Builds and runs the turbulence passes of one :class:`~solver.simulation.Simulation`."""
+    """The paper's method for one run: its arrays and its passes (inserted after the kick).
 
-    def __init__(self, sim):
-        self.sim = sim
-        cfg = sim.scene.turbulence
+    Parameters (named inputs, no simulation): ``cfg`` the scene's ``turbulence`` table, ``model`` and
+    ``params`` the run's constants, ``state`` the particle state, ``fluid`` the fluid neighbour search
+    (lists, cell grid), ``boundary`` the :class:`~solver.boundary.Boundary` (x, psi, lists), ``launch``
+    the :class:`~solver.passes.Launcher`, ``periodic`` whether any axis wraps.
+    """
+
+    def __init__(self, cfg, *, model, params, state, fluid, boundary, launch, periodic: bool):
         self.cfg = cfg
-        dev, cap = sim.device, sim.state.capacity
-        self.scales: dict[str, _Scale] = {}
-        if cfg.epsilon > 0:
-            for name in SCALES:
-                sc = getattr(cfg, name)
-                if sc.k > 0:
-                    self.scales[name] = _Scale(sc, cap, dev)
-        self.hermite_viscosity = cfg.hermite and sim.model.viscosity > 0
+        self.model, self.params, self.state = model, params, state
+        self.fluid, self.boundary, self.launch = fluid, boundary, launch
+        dev, cap = state.device, state.capacity
+        self.scales: dict[str, _Scale] = {name: _Scale(getattr(cfg, name), cap, dev) for name in cfg.active_scales()}
+        self.hermite_viscosity = cfg.hermite and model.viscosity > 0
         self.active = cfg.hermite or bool(self.scales)
         self.kernels = None
         if not self.active:
             return
         self.accel_ext = wp.zeros(cap, dtype=wp.vec3, device=dev)
         if "small" in self.scales:
-            self.u_bar = wp.zeros(cap, dtype=wp.vec3, device=dev)
             self.u_prime = wp.zeros(cap, dtype=wp.vec3, device=dev)
             self.tau = wp.zeros(cap, dtype=wp.mat33, device=dev)
-            self.force_sgs = wp.zeros(cap, dtype=wp.vec3, device=dev)
-            self.filter_radius = cfg.small.filter_radius_factor * sim.model.support
+            self.filter_radius = cfg.small.filter_radius_factor * model.support
         if "large" in self.scales:
             from .instant_kernels import InstantKernels
 
-            self.kernels = InstantKernels(
-                params=sim.params, model=sim.model, settings=cfg.large, capacity=cap, periodic=any(sim.model.periodic), device=dev,
-                block_dim=sim.block_dim,
-            )
+            self.kernels = InstantKernels(params=params, model=model, settings=cfg.large, capacity=cap, periodic=periodic, device=dev,
+                                          block_dim=launch.block_dim)
             self.direction_large = wp.zeros(cap, dtype=wp.vec3, device=dev)
-        self._dummy_vec = wp.zeros(1, dtype=wp.vec3, device=dev)  # stands in for a disabled scale's arrays
-        self._dummy_mat = wp.zeros(1, dtype=wp.mat33, device=dev)
-        self._scale_states = [self._scale_state(name) for name in SCALES]
+        self._scale_states = [self._scale_state(name) for name in SCALES]  # a scale that is off: an empty struct
+        on = tuple(name in self.scales for name in SCALES)
+        self._walk_kernel = vorticity_walk(self.hermite_viscosity, "normal" in self.scales, "small" in self.scales)
+        self._evolve_kernel = evolve_walk(*on, model.viscosity > 0.0)
+        self._confine_kernel = confine_walk(*on)
+
+    @staticmethod
+    def bytes_per_particle(cfg) -> int:
+        """Device bytes per particle slot the method allocates for ``cfg`` (the memory pre-check)."""
+        if not (cfg.hermite or cfg.active_scales()):
+            return 0
+        per = 12  # f_ext
+        for name in cfg.active_scales():
+            per += 36  # computed, carried, Eq. 12's output
+            per += {"small": 12 + 36, "large": 12}.get(name, 0)  # u' and tau; N_L
+        return per
 
     def _scale_state(self, name: str) -> ScaleState:
+        """The scale's arrays and Eq. 12 / Eq. 6 constants; empty for a scale that is off (compiled out of the walks)."""
         st = ScaleState()
         sc = self.scales.get(name)
-        st.enabled = 1 if sc is not None else 0
-        st.computed = sc.computed if sc else self._dummy_vec
-        st.carried = sc.carried if sc else self._dummy_vec
-        st.carried_next = sc.carried_next if sc else self._dummy_vec
-        settings = sc.settings if sc else None
-        st.source_rate = float(settings.source_rate) if sc else 0.0
-        st.attenuation = float(settings.attenuation) if sc else 0.0
-        st.strength = float(settings.k * self.cfg.epsilon) if sc else 0.0
+        if sc is None:
+            return st
+        st.computed, st.carried, st.carried_next = sc.computed, sc.carried, sc.carried_next
+        st.source_rate = float(sc.settings.source_rate)
+        st.attenuation = float(sc.settings.attenuation)
+        st.strength = float(sc.settings.k * self.cfg.epsilon)
         return st
 
     # ------------------------------------------------------------------ passes
@@ -117,59 +126,58 @@ class TurbulenceMethod:
         """True when viscosity is applied here on the Hermite u_t instead of inside a_t."""
         return self.active and self.hermite_viscosity
 
-    def _launch(self, kernel, dim, inputs):
-        wp.launch(kernel, dim=dim, inputs=inputs, device=self.sim.device, block_dim=self.sim.block_dim)
-
     def _velocity_at_t(self):
-        s = self.sim.state
-        self._launch(velocity_at_t, s.count, [s.v_half_prev, s.v_half, s.accel_prev, s.accel, s.dt, 1 if self.cfg.hermite else 0, self.cfg.hermite_threshold, s.u])
+        s = self.state
+        self.launch(velocity_at_t, s.count, [s.v_half_prev, s.v_half, s.accel_prev, s.accel, s.dt, 1 if self.cfg.hermite else 0, self.cfg.hermite_threshold, s.u])
 
     def _large(self):
-        s = self.sim.state
+        s = self.state
         self.kernels.compute(s.x, s.u, s.rho, s.count, self.scales["large"].computed, self.direction_large)
 
     def _small_filter(self):
-        sim, s = self.sim, self.sim.state
-        grid, im = sim.fluid_nb.grid.view, sim.fluid_nb.use_images
-        self._launch(ssv_filter_velocity, s.count, [grid, s.x, s.u, sim.params, im, self.filter_radius, self.cfg.small.alpha, self.u_bar, self.u_prime, self.tau])
+        s = self.state
+        grid, im = self.fluid.grid.view, self.fluid.use_images
+        self.launch(ssv_filter_velocity, s.count, [grid, s.x, s.u, self.params, im, self.filter_radius, self.cfg.small.alpha, self.u_prime, self.tau])
 
     def _walk(self):
-        sim, s = self.sim, self.sim.state
+        s, b = self.state, self.boundary
         ssv = "small" in self.scales
-        self._launch(
-            vorticity_walk,
+        normal = self.scales.get("normal")
+        self.launch(
+            self._walk_kernel,
             s.count,
-            [s.x, s.u, s.rho, sim.fluid_nb.lists, sim.bx, sim.bpsi, sim.bnd_nb.lists, sim.params,
-             1 if self.hermite_viscosity else 0, 1 if "normal" in self.scales else 0, 1 if ssv else 0,
-             self.tau if ssv else self._dummy_mat, self.u_prime if ssv else self._dummy_vec, self.accel_ext,
-             self.scales["normal"].computed if "normal" in self.scales else self._dummy_vec,
-             self.force_sgs if ssv else self._dummy_vec, self.scales["small"].computed if ssv else self._dummy_vec],
+            [s.x, s.u, s.rho, self.fluid.lists, b.x, b.psi, b.lists, self.params,
+             self.tau if ssv else None, self.u_prime if ssv else None, self.accel_ext,
+             normal.computed if normal else None, self.scales["small"].computed if ssv else None],
         )
 
     def _evolve(self):
-        sim, s = self.sim, self.sim.state
-        self._launch(evolve_all, s.count, [s.x, s.rho, sim.fluid_nb.lists, sim.params, sim.model.viscosity, s.dt, *self._scale_states])
+        s = self.state
+        self.launch(self._evolve_kernel, s.count, [s.x, s.rho, self.fluid.lists, self.params, self.model.viscosity, s.dt, *self._scale_states])
 
     def _confine(self):
-        sim, s = self.sim, self.sim.state
-        direction = self.direction_large if "large" in self.scales else self._dummy_vec
-        self._launch(confine_all, s.count, [s.x, s.rho, sim.fluid_nb.lists, sim.params, direction, *self._scale_states, self.accel_ext])
+        s = self.state
+        direction = self.direction_large if "large" in self.scales else None
+        self.launch(self._confine_kernel, s.count, [s.x, s.rho, self.fluid.lists, self.params, direction, *self._scale_states, self.accel_ext])
 
     def _apply(self):
-        s = self.sim.state
-        self._launch(apply_external_force, s.count, [s.v_half, s.accel, self.accel_ext, s.dt])
+        s = self.state
+        self.launch(apply_external_force, s.count, [s.v_half, s.accel, self.accel_ext, s.dt])
 
     def per_particle_arrays(self) -> list:
         """State this method carries between steps (compacted with the particles when some leave)."""
         return [sc.carried for sc in self.scales.values()]
+
+    def carried_arrays(self) -> dict:
+        """The carried vorticity of each enabled scale by name (what a checkpoint stores)."""
+        return {name: sc.carried for name, sc in self.scales.items()}
 
     # ------------------------------------------------------------------ frames
 
     def start_frame(self, frame_index: int) -> None:
         """Regenerate the instant kernels when this frame is due (the paper: every frame)."""
         if self.kernels is not None and frame_index % self.cfg.large.regenerate_every == 0:
-            s = self.sim.state
-            self.kernels.regenerate(s.x, s.count, seed=frame_index)
+            self.kernels.regenerate(self.state.x, self.state.count, seed=frame_index)
 
     def output_arrays(self) -> dict:
         """The carried vorticity of each enabled scale by scale name, in the order large, normal, small (device arrays)."""

@@ -1,0 +1,163 @@
+"""Boundary particles (Akinci et al. 2012): domain walls and obstacles, their volumes psi_b, and the
+fluid-to-boundary neighbour lists.
+
+Walls are :data:`~solver.model.WALL_LAYERS` lattice layers, the first half a spacing outside each
+closed, non-periodic face (so the fluid-wall distance is one spacing); outflow faces get none.
+Analytic obstacles get their surface and, where the solid is thick enough, a second layer one
+spacing inside (one layer let fast particles into a 2-spacing box and a small mesh cube); meshes
+keep one layer. psi_b = scale rho0 / sum_k W_bk over the boundary particles (Akinci's volume,
+scaled so a wall at rest gives the lattice density, :func:`~solver.model.wall_psi_scale`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from . import geometry
+from .density import compute_boundary_psi
+from .health import SimulationError
+from .model import WALL_LAYERS
+from .neighbors import NeighborSearch
+
+
+def obstacle_shapes(scene) -> list:
+    """The scene's obstacles as geometry shapes (meshes read from their files)."""
+    shapes = []
+    for ob in scene.obstacles:
+        if ob.shape == "box":
+            shapes.append(geometry.Box(ob.lo, ob.hi))
+        elif ob.shape == "sphere":
+            shapes.append(geometry.Sphere(ob.center, ob.radius))
+        elif ob.shape == "cylinder":
+            shapes.append(geometry.Cylinder(ob.base, ob.axis, ob.radius, ob.height))
+        else:
+            shapes.append(geometry.TriangleMesh.from_file(scene.obstacle_path(ob), scale=ob.scale, translate=ob.translate))
+    return shapes
+
+
+def inner_layer(shape, spacing: float):
+    """The same solid shrunk by one spacing (the second boundary layer of analytic obstacles), or None when too thin."""
+    d = spacing
+    if isinstance(shape, geometry.Box):
+        lo, hi = np.asarray(shape.lo) + d, np.asarray(shape.hi) - d
+        return geometry.Box(tuple(lo), tuple(hi)) if (hi - lo > 0.5 * d).all() else None
+    if isinstance(shape, geometry.Sphere):
+        return geometry.Sphere(shape.center, shape.radius - d) if shape.radius > 1.5 * d else None
+    if isinstance(shape, geometry.Cylinder):
+        if shape.radius > 1.5 * d and shape.height > 2.5 * d:
+            axis = np.asarray(shape.axis, dtype=float)
+            axis = axis / np.linalg.norm(axis)
+            return geometry.Cylinder(tuple(np.asarray(shape.base_center) + d * axis), tuple(axis), shape.radius - d, shape.height - 2 * d)
+        return None
+    return None
+
+
+def sample_boundary(scene, shapes, spacing: float) -> np.ndarray:
+    """Boundary particle positions (float64, (n, 3)): the domain walls, then each obstacle's layers."""
+    d = spacing
+    parts = []
+    if scene.domain.walls:
+        periodic = scene.domain.periodic_mask()
+        # wall layer half a spacing outside each non-periodic face: fluid-wall distance = d
+        lo = tuple(l if per else l - 0.5 * d for l, per in zip(scene.domain.lo, periodic))
+        hi = tuple(h if per else h + 0.5 * d for h, per in zip(scene.domain.hi, periodic))
+        walls = geometry.DomainWalls(lo, hi, open_top=scene.domain.open_top, periodic=periodic, layers=WALL_LAYERS)
+        pts = walls.sample_surface(d)
+        open_lo, open_hi = scene.domain.open_mask()
+        keep = np.ones(len(pts), dtype=bool)
+        for a in range(3):  # outflow faces: no wall particles beyond the face plane
+            if open_lo[a]:
+                keep &= pts[:, a] > scene.domain.lo[a] - 0.25 * d
+            if open_hi[a]:
+                keep &= pts[:, a] < scene.domain.hi[a] + 0.25 * d
+        parts.append(pts[keep])
+    for shape in shapes:
+        parts.append(shape.sample_surface(d))
+        inner = inner_layer(shape, d)
+        if inner is not None:
+            parts.append(inner.sample_surface(d))
+    parts = [p for p in parts if len(p)]
+    return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+
+class Boundary:
+    """The boundary particles of one run: host positions, device positions and psi_b, and the fluid->boundary lists.
+
+    Build it in two steps: ``Boundary(scene, model)`` samples on the host (the memory pre-check needs the
+    count before anything is allocated), :meth:`allocate` puts it on the device and computes psi_b.
+    """
+
+    def __init__(self, scene, model):
+        self.scene = scene
+        self.model = model
+        self.shapes = obstacle_shapes(scene)
+        self.points = sample_boundary(scene, self.shapes, model.spacing)  # float64 host copy
+        self.x = self.psi = self.search = None
+
+    @property
+    def count(self) -> int:
+        return int(len(self.points))
+
+    @property
+    def present(self) -> bool:
+        return self.count > 0
+
+    @staticmethod
+    def bytes_for(count: int, fluid_capacity: int, model) -> int:
+        """Device bytes: positions, psi, the boundary-boundary lists of the psi set-up (transient, counted)."""
+        del fluid_capacity  # the fluid->boundary lists are counted with the fluid's neighbour lists
+        return count * (12 + 4 + 4 + model.boundary_self_capacity * 4)
+
+    def allocate(self, device, params, *, fluid_capacity: int, periodic: bool, cells_per_radius: int, layout, domain) -> None:
+        """Device arrays, the boundary grid and psi_b (Akinci et al. 2012); the lists are filled by :meth:`query`."""
+        m = self.model
+        nb = max(self.count, 1)
+        pts = self.points.astype(np.float32) if self.present else np.zeros((1, 3), np.float32)
+        self.x = wp.array(pts, dtype=wp.vec3, device=device)
+        self.psi = wp.zeros(nb, dtype=float, device=device)
+        bounds = (self.points.min(axis=0), self.points.max(axis=0)) if self.present else domain
+        self.search = NeighborSearch(capacity=fluid_capacity, max_neighbors=m.neighbor_capacity, radius=m.support, periodic=periodic,
+                                     device=device, bounds=bounds, source_capacity=nb, cells_per_radius=cells_per_radius, layout=layout)
+        if self.present:
+            self._init_psi(device, params, periodic)
+        else:
+            self.search.lists.count.zero_()
+
+    def _init_psi(self, device, params, periodic: bool) -> None:
+        nb = self.count
+        self.search.build_grid(self.x)  # built once: the boundary does not move
+        self_search = NeighborSearch(capacity=nb, max_neighbors=self.model.boundary_self_capacity, radius=self.model.support,
+                                     periodic=periodic, device=device, grid=self.search.grid, layout=self.search.layout)
+        self_search.query(self.x, self.x, nb, params)
+        wp.launch(compute_boundary_psi, dim=nb, inputs=[self.x, self_search.lists, params, self.psi], device=device)
+        if int(self_search.overflow.numpy()[0]) > 0:
+            raise SimulationError("boundary particles are sampled too densely (neighbour list overflow); check obstacle sizes against the spacing")
+
+    @property
+    def lists(self):
+        """Fluid -> boundary neighbour lists (NeighborList)."""
+        return self.search.lists
+
+    @property
+    def overflow(self):
+        return self.search.overflow
+
+    def query(self, fluid_x, n: int, params, block_dim: int) -> None:
+        """Fill the fluid -> boundary lists for the first ``n`` fluid particles (nothing without boundary particles)."""
+        if self.present:
+            self.search.query(self.x, fluid_x, n, params, block_dim)
+
+    def obstacle_meshes(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """(name, points, triangles) surfaces of the obstacles, for output beside the series."""
+        out = []
+        for i, (ob, shape) in enumerate(zip(self.scene.obstacles, self.shapes)):
+            pts, tris = shape.surface_mesh(48)
+            out.append((ob.name or f"obstacle_{i}_{ob.shape}", np.asarray(pts), np.asarray(tris)))
+        return out
+
+    def sha256(self) -> bytes:
+        """Digest of the boundary positions (checkpoints refuse another boundary)."""
+        import hashlib
+
+        return hashlib.sha256(np.ascontiguousarray(self.points, dtype=np.float64).tobytes()).digest()

@@ -1,0 +1,63 @@
+"""The fluid a run starts from: lattice blocks less what lies in obstacles, and the analytic initial flows."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import geometry
+from .health import SimulationError
+
+
+def taylor_green_velocity(kind: str, x: np.ndarray, amplitude: float, wavelength: float, lo) -> np.ndarray:
+    """The Taylor-Green field at ``x`` (2D: about the domain's lower corner; 3D: about the origin)."""
+    k = 2.0 * math.pi / wavelength
+    v = np.zeros_like(x, dtype=np.float64)
+    if kind == "taylor_green_3d":
+        X, Y, Z = (x[:, a] * k for a in range(3))
+        v[:, 0] = amplitude * np.sin(X) * np.cos(Y) * np.cos(Z)
+        v[:, 1] = -amplitude * np.cos(X) * np.sin(Y) * np.cos(Z)
+    else:
+        px, py = (x[:, 0] - lo[0]) * k, (x[:, 1] - lo[1]) * k
+        v[:, 0] = -amplitude * np.cos(px) * np.sin(py)
+        v[:, 1] = amplitude * np.sin(px) * np.cos(py)
+    return v
+
+
+def initial_fluid(scene, shapes) -> tuple[np.ndarray, np.ndarray, int]:
+    """Positions and velocities (float64) of the starting fluid, and how many lattice sites fell inside obstacles.
+
+    Each fluid block is a lattice of the scene's spacing; overlapping blocks keep one particle per
+    site; sites within half a spacing of an obstacle are dropped; an ``initial_flow`` is added on top.
+    """
+    d = scene.particles.spacing
+    xs, vs = [], []
+    for blk in scene.fluid_blocks:
+        pts = geometry.fill_box(blk.lo, blk.hi, d)
+        xs.append(pts)
+        vs.append(np.tile(np.asarray(blk.velocity, dtype=np.float64), (len(pts), 1)))
+    x = np.concatenate(xs) if xs else np.zeros((0, 3))
+    v = np.concatenate(vs) if vs else np.zeros((0, 3))
+    if len(x):
+        key = np.round((x - np.asarray(scene.domain.lo)) / d * 2.0).astype(np.int64)
+        _, keep = np.unique(key, axis=0, return_index=True)
+        keep.sort()
+        x, v = x[keep], v[keep]
+    inside = np.ones(len(x), dtype=bool)
+    for shape in shapes:
+        inside &= ~shape.contains(x, margin=0.5 * d)
+    removed = int((~inside).sum())
+    x, v = x[inside], v[inside]
+    flow = scene.initial_flow
+    if flow is not None and flow.kind in ("taylor_green_2d", "taylor_green_3d"):
+        v = v + taylor_green_velocity(flow.kind, x, flow.amplitude, flow.wavelength, scene.domain.lo)
+    if len(x) == 0 and not scene.emitters:
+        raise SimulationError("the scene has no fluid particles left (all fluid blocks lie inside obstacles)")
+    return x, v, removed
+
+
+def lattice_estimate(scene) -> int:
+    """Fluid particles the blocks hold before overlaps and obstacles are removed (for the memory pre-check)."""
+    d = scene.particles.spacing
+    return sum(int(np.prod([(h - l) / d for l, h in zip(b.lo, b.hi)])) for b in scene.fluid_blocks)
