@@ -1,4 +1,4 @@
-"""Tests for solver.geometry (boundary sampling and shape tests)."""
+"""Tests for solver.geometry (boundary sampling and shape tests) and its modules shapes, mesh, walls, point_sets."""
 
 from __future__ import annotations
 
@@ -16,10 +16,10 @@ from solver.geometry import (
     GeometryError,
     Sphere,
     TriangleMesh,
-    dedupe_points,
+    box_lattice_shape,
     fill_box,
-    remove_overlaps,
 )
+from solver.point_sets import pairs_within, thin_mask
 
 # ---------------------------------------------------------------------------
 # helpers (brute force, independent of the module's cell hash)
@@ -433,7 +433,7 @@ def test_domain_walls_fully_periodic_and_mesh():
 
 
 # ---------------------------------------------------------------------------
-# fill_box, remove_overlaps, dedupe_points
+# fill_box
 # ---------------------------------------------------------------------------
 
 
@@ -455,22 +455,63 @@ def test_fill_box_counts():
     assert r[:, 2].max() <= 0.6 - 0.5 * 0.00928 + 1e-12 and r.shape[0] == 43 * 86 * 64
 
 
-def test_remove_overlaps():
-    lo, hi, s = np.zeros(3), np.array([0.1, 0.1, 0.1]), 0.01
-    fluid = fill_box(lo, hi, s)
-    obstacle = Sphere((0.05, 0.05, 0.05), 0.02).sample_surface(s)
-    kept, removed = remove_overlaps(fluid, obstacle, s)
-    d = nearest_distances(fluid, obstacle)
-    assert removed == int((d < s).sum()) and removed > 0
-    assert len(kept) + removed == len(fluid)
-    assert np.array_equal(kept, fluid[d >= s])
-    kept2, removed2 = remove_overlaps(fluid, np.zeros((0, 3)), s)
-    assert removed2 == 0 and np.array_equal(kept2, fluid)
+def test_box_lattice_shape_is_fill_box_count():
+    for lo, hi, s in [((0.1, -0.2, 0.3), (0.4, 0.0, 0.4), 0.01), ((0, 0, 0), (0.399, 0.1, 0.1), 0.1), ((0, 0, 0), (0.4, 0.8, 0.6), 0.00928)]:
+        assert math.prod(box_lattice_shape(lo, hi, s)) == len(fill_box(lo, hi, s))
+    with pytest.raises(GeometryError, match="below"):
+        box_lattice_shape((0, 0, 0), (1, -1, 1), 0.1)
 
 
-def test_dedupe_points():
+# ---------------------------------------------------------------------------
+# point_sets: the cell-hash pair search and greedy thinning behind every sampler
+# ---------------------------------------------------------------------------
+
+
+def brute_pairs(a: np.ndarray, b: np.ndarray, radius: float) -> set[tuple[int, int]]:
+    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+    return set(zip(*map(lambda x: x.tolist(), np.nonzero(d < radius))))
+
+
+@pytest.mark.parametrize("spread", [1.0, 1e7])  # 1e7 / radius cells per axis: the hashed (non-exact) keys
+def test_pairs_within_matches_brute_force(spread):
+    rng = np.random.default_rng(RNG_SEED)
+    centres = rng.uniform(0, spread, (4, 3))
+    a = centres[rng.integers(0, 4, 700)] + rng.uniform(-0.2, 0.2, (700, 3))
+    b = centres[rng.integers(0, 4, 500)] + rng.uniform(-0.2, 0.2, (500, 3))
+    ia, ib = pairs_within(a, b, 0.05, chunk=128)
+    got = list(zip(ia.tolist(), ib.tolist()))
+    assert len(got) == len(set(got)) and set(got) == brute_pairs(a, b, 0.05)
+    assert pairs_within(a, np.zeros((0, 3)), 0.05)[0].shape == (0,)
+
+
+def test_thin_mask_is_greedy_and_maximal():
     rng = np.random.default_rng(RNG_SEED)
     p = rng.uniform(0, 1, (3000, 3))
-    q = dedupe_points(p, 0.05)
+    q = p[thin_mask(p, 0.05)]
     assert nearest_distances(q).min() >= 0.05
     assert nearest_distances(p, q).max() < 0.05 + 1e-12  # maximal: every point covered
+    small = rng.uniform(0, 0.3, (400, 3))
+    for rank in (None, rng.permutation(len(small))):
+        want = np.zeros(len(small), dtype=bool)  # the sequential greedy pass it is equivalent to
+        for i in range(len(small)) if rank is None else np.argsort(rank):
+            kept = small[want]
+            want[i] = len(kept) == 0 or np.linalg.norm(kept - small[i], axis=1).min() >= 0.05
+        assert np.array_equal(thin_mask(small, 0.05, rank), want)
+
+
+# ---------------------------------------------------------------------------
+# public names: solver.geometry is the one import path of callers
+# ---------------------------------------------------------------------------
+
+
+def test_public_names_import_from_solver_geometry():
+    from solver import geometry
+
+    used = ["Box", "Sphere", "Cylinder", "TriangleMesh", "DomainWalls", "fill_box", "box_lattice_shape", "GeometryError", "Shape"]
+    assert set(used) <= set(geometry.__all__)
+    for name in geometry.__all__:
+        assert getattr(geometry, name) is not None
+    assert not hasattr(geometry, "dedupe_points") and not hasattr(geometry, "remove_overlaps")
+    for cls in (Box, Sphere, Cylinder, TriangleMesh, DomainWalls):
+        assert issubclass(cls, geometry.Shape)
+    assert issubclass(GeometryError, ValueError)
