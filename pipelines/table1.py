@@ -7,6 +7,10 @@ divided by the number of frames (output writing is not in ``wall_seconds``).
 The particle count is the one at the last frame (for an emitting scene, the
 particles in the domain then, as the paper's "emitted particles at the last
 frame").
+
+The row and table functions (:func:`table1_row`, :func:`table1_markdown`) import no VTK, so that
+``turbsph bench frames`` can print a Table 1 row where only Warp and numpy are installed; reading run
+folders goes through :mod:`pipelines.analysis` (VTK), imported when a run folder is read.
 """
 
 from __future__ import annotations
@@ -17,8 +21,6 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
-
-from .analysis import PipelineError, is_method_run, run_record
 
 PAPER_DEVICE = "NVIDIA GTX 580"
 PAPER_TABLE1 = {
@@ -42,6 +44,8 @@ def read_timings(run_dir: str | os.PathLike) -> dict[str, np.ndarray]:
     PipelineError
         If the file is missing, has no rows or lacks a column.
     """
+    from .analysis import PipelineError
+
     path = Path(run_dir) / "timings.csv"
     try:
         with open(path, newline="") as handle:
@@ -63,6 +67,8 @@ def read_timings(run_dir: str | os.PathLike) -> dict[str, np.ndarray]:
 
 def timing_summary(run_dir: str | os.PathLike) -> dict:
     """Scene, method or not, device, frames, particles (last frame) and seconds per frame of one run."""
+    from .analysis import is_method_run, run_record
+
     record = run_record(run_dir)
     timings = read_timings(run_dir)
     frames = len(timings["frame"])
@@ -86,6 +92,8 @@ def table1_rows(run_dirs: Sequence[str | os.PathLike]) -> list[dict]:
     PipelineError
         If a scene does not have exactly one conventional and one method run.
     """
+    from .analysis import PipelineError
+
     if not run_dirs:
         raise PipelineError("table1 needs run folders: a conventional run and a method run of each scene")
     groups: dict[str, list[dict]] = {}

@@ -7,7 +7,8 @@ Cost counts only the stepping (``Simulation.advance_frame``), not the set-up or
 the comparison; ``warmup=True`` first steps a throw-away copy of the scene once
 so that Warp's module loading and first-time compilation are not timed either.
 
-Cases (reference in brackets; files in ``../shared/validation/``, see its README):
+Cases (reference in brackets; files in ``pipelines/data/validation/``, installed with the package, see its
+README; ``TURBSPH_VALIDATION_DIR`` names another folder with the same files):
 
 - :func:`run_hydrostatic`: tank at rest [p = rho0 |g| (H - y)].
 - :func:`run_taylor_green`: 2D Taylor-Green vortex, Re 100 [u e^{bt}, b = -8 pi^2 / Re].
@@ -30,12 +31,12 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from pipelines.bench.common import sample_scene
 from solver.scene import load_scene
 from solver.simulation import Simulation
 
-REPO = Path(__file__).resolve().parents[1]
-SCENES = REPO / "sample_scenes"
-VALIDATION = Path(os.environ.get("TURBSPH_VALIDATION_DIR", REPO.parent / "shared" / "validation"))
+#: the reference data: carried by the package; TURBSPH_VALIDATION_DIR overrides it
+VALIDATION = Path(os.environ.get("TURBSPH_VALIDATION_DIR") or Path(__file__).resolve().parent / "data" / "validation")
 TGV3D_REFERENCE = "tgv3d_re1600_spectral_512.gdiag"
 SURGE_REFERENCE = "dam_break_surge_front.csv"
 
@@ -73,21 +74,16 @@ class _Clock:
         }
 
 
-def _build(scene, device: str, warmup: bool, prepare=None) -> tuple[Simulation, float]:
+def _build(scene, device: str, warmup: bool) -> tuple[Simulation, float]:
     """The run's Simulation (after an optional one-step warm-up on a throw-away copy) and its set-up seconds."""
     if warmup:
         w = Simulation(scene, device=device)
-        if prepare is not None:
-            prepare(w)
-        w.turbulence.start_frame(0)
-        w.state.frame_end.fill_(1.0e30)
+        w.begin_free_run()
         w.step()
         w.frame()
         del w
     t0 = time.perf_counter()
     sim = Simulation(scene, device=device)
-    if prepare is not None:
-        prepare(sim)
     return sim, time.perf_counter() - t0
 
 
@@ -103,7 +99,7 @@ def run_hydrostatic(method: str, overrides: Sequence[str] = (), average_frames: 
     (layers 2d thick, from 2d above the floor to 2d below the surface, the last ``average_frames``
     frames), as a fraction of rho0 g H. ``slope_error``: |dp/dy / (-rho0 g) - 1| of a line fit.
     """
-    scene = load_scene(SCENES / "hydrostatic.toml", [f"solver.method={method}", *overrides])
+    scene = load_scene(sample_scene("hydrostatic.toml"), [f"solver.method={method}", *overrides])
     sim, setup = _build(scene, device, warmup)
     clock = _Clock(sim)
     ids0 = np.sort(sim.frame().point_data["id"])
@@ -166,7 +162,7 @@ def run_surge_front(overrides: Sequence[str] = (), t_max: float = 2.8, *, device
 
     For each experimental series the mean relative error |Z_sim - Z_exp| / Z_exp over its points with T <= the last simulated T.
     """
-    scene = load_scene(SCENES / "dam_break_2d_ko.toml", list(overrides))
+    scene = load_scene(sample_scene("dam_break_2d_ko.toml"), list(overrides))
     a = scene.fluid_blocks[0].hi[0] - scene.fluid_blocks[0].lo[0]
     g = 9.81
     scale = math.sqrt(2 * g / a)
@@ -201,7 +197,7 @@ def run_taylor_green(overrides: Sequence[str] = (), t_end: float = 0.5, *, devic
     ``l1_end``: sum |u - u_exact| + |v - v_exact| over sum |u_exact| + |v_exact| at t_end;
     ``ke_error_end``: |E / E_exact - 1| at t_end; ``decay_rate_error``: fitted log-decay rate against 2b.
     """
-    scene = load_scene(SCENES / "taylor_green_2d.toml", list(overrides))
+    scene = load_scene(sample_scene("taylor_green_2d.toml"), list(overrides))
     sim, setup = _build(scene, device, warmup)
     clock = _Clock(sim)
     nu = scene.fluid.viscosity
@@ -296,7 +292,7 @@ def run_poiseuille(overrides: Sequence[str] = (), t_end: Optional[float] = None,
     viscosity the SPH operator applies to a shear flow on the rest lattice (:func:`shear_viscosity_lattice_factor`). The no-slip plane is the domain face (first wall layer d/2
     outside it, first fluid layer d/2 inside). Simulated time t_end defaults to the scene's frames.
     """
-    scene = load_scene(SCENES / "poiseuille.toml", list(overrides))
+    scene = load_scene(sample_scene("poiseuille.toml"), list(overrides))
     f = float(scene.gravity[0])
     nu = scene.fluid.viscosity
     y0, y1 = scene.domain.lo[1], scene.domain.hi[1]
@@ -381,19 +377,6 @@ def taylor_green_3d_overrides(n: int) -> list[str]:
     return [f"particles.spacing={2.0 * math.pi / n!r}"]
 
 
-def _impose_taylor_green_3d(sim: Simulation) -> None:
-    """Lay the 3D Taylor-Green field over the lattice (the scene schema's initial_flow knows only the 2D vortex)."""
-    s = sim.state
-    n = s.count
-    x = s.x.numpy()[:n].astype(np.float64)
-    v = taylor_green_3d_velocity(x).astype(np.float32)
-    pad = np.zeros((s.capacity, 3), np.float32)
-    pad[:n] = v
-    s.v_half.assign(pad)
-    s.u.assign(pad)
-    s.max_speed.assign(np.array([float(np.linalg.norm(v, axis=1).max())], dtype=np.float32))
-
-
 def tgv3d_metrics(times: Sequence[float], energy: Sequence[float]) -> dict:
     """Error measures of an SPH E(t) series of the Re-1600 vortex against the DNS (also used to re-derive stored runs).
 
@@ -446,12 +429,12 @@ def run_taylor_green_3d(overrides: Sequence[str] = (), t_end: float = 3.0, *, de
     E(t) = mean over particles of |u|^2 / 2 (equal particle volumes; E(0) = 1/8 on the lattice), one value per
     frame; the error measures are those of :func:`tgv3d_metrics`.
     """
-    scene = load_scene(SCENES / "taylor_green_3d.toml", list(overrides))
-    sim, setup = _build(scene, device, warmup, prepare=_impose_taylor_green_3d)
+    scene = load_scene(sample_scene("taylor_green_3d.toml"), list(overrides))
+    sim, setup = _build(scene, device, warmup)  # the scene's initial_flow sets the field (taylor_green_3d_velocity)
     clock = _Clock(sim)
     times, energy = [0.0], []
-    u0 = sim.state.v_half.numpy()[: sim.particle_count]
-    energy.append(float(0.5 * (u0.astype(np.float64) ** 2).sum(axis=1).mean()))
+    u0 = sim.frame().point_data["velocity"].astype(np.float64)
+    energy.append(float(0.5 * (u0**2).sum(axis=1).mean()))
     while sim.time < t_end - 1e-9:
         clock.advance()
         fr = sim.frame()

@@ -1,4 +1,4 @@
-"""The accuracy benchmark (pipelines/bench_accuracy.py) and the Poiseuille case against its analytic solution.
+"""The accuracy benchmark (pipelines/bench/accuracy.py) and the Poiseuille case against its analytic solution.
 
 The full sweeps are run by hand (docs/benchmarks/accuracy/README.md); here a ``--quick`` run of two cheap
 cases must write valid JSON, a Markdown table and non-blank plots, and the Poiseuille start-up must match
@@ -13,8 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from pipelines import bench_accuracy as ba
 from pipelines import validation as v
+from pipelines.bench import accuracy as ba
+from pipelines.errors import CliError
 
 RUN_KEYS = {"label", "config", "overrides", "status", "error", "message", "wall_seconds", "cpu_seconds", "steps", "frames", "particles", "metrics", "series"}
 CONFIG_KEYS = {"level", "method", "hermite", "turbulence", "cfl", "support_factor", "group"}
@@ -70,10 +71,28 @@ def test_replot_and_bad_case(quick_run, tmp_path):
     parse = lambda argv: ba.add_arguments(__import__("argparse").ArgumentParser()).parse_args(argv)  # noqa: E731
     assert ba.run(parse(["--replot", "--out", str(out)]), log=lambda s: None) == 0
     _non_blank_png(out / "accuracy_pareto.png")
-    msgs: list[str] = []
-    assert ba.run(parse(["--cases", "nonsense", "--out", str(tmp_path)]), log=msgs.append) == 2
-    assert "unknown case nonsense" in msgs[0]
-    assert ba.run(parse(["--replot", "--out", str(tmp_path / "empty")]), log=msgs.append) == 2
+    with pytest.raises(CliError, match="unknown case nonsense") as bad:
+        ba.run(parse(["--cases", "nonsense", "--out", str(tmp_path)]), log=lambda s: None)
+    assert bad.value.code == 2
+    with pytest.raises(CliError, match="not found") as missing:
+        ba.run(parse(["--replot", "--out", str(tmp_path / "empty")]), log=lambda s: None)
+    assert missing.value.code == 2
+
+
+def test_a_failed_configuration_is_a_non_zero_exit(tmp_path, monkeypatch):
+    """A configuration that fails (here: its scene file is missing, as outside an installed tree) exits 3; unstable ones exit 0.
+
+    Broken on purpose: ``run`` returning ``exit_status(0)`` regardless of ``failed_runs`` made this fail (rc 0).
+    """
+    monkeypatch.setattr(v, "sample_scene", lambda name: tmp_path / "no_scenes_here" / name)
+    logs: list[str] = []
+    args = ba.add_arguments(__import__("argparse").ArgumentParser()).parse_args(["--quick", "--cases", "surge_front", "--out", str(tmp_path)])
+    assert ba.run(args, log=logs.append) == 3
+    (run,) = json.loads((tmp_path / "accuracy.json").read_text())["cases"]["surge_front"]["runs"]
+    assert run["status"] == "failed" and "scene file not found" in run["message"]
+    assert any(line.startswith("failed: surge_front") for line in logs)
+    unstable = {"cases": {"c": {"runs": [{"status": "unstable", "label": "x", "message": "m"}]}}}
+    assert ba.failed_runs(unstable) == [], "an unstable configuration is a result, not a failure"
 
 
 def test_pareto_front():

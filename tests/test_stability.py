@@ -1,4 +1,4 @@
-"""The stability benchmark (pipelines/bench_stability.py), in a tiny version.
+"""The stability benchmark (pipelines/bench/stability.py), in a tiny version.
 
 The quick dam break at 4 cm spacing (420 particles), a few frames per trial:
 an unstable CFL must end in ``SimulationError`` whose one-line message says
@@ -14,7 +14,7 @@ import re
 
 import pytest
 
-from pipelines import bench_stability as bs
+from pipelines.bench import stability as bs
 
 TINY = ("particles.spacing=0.04",)
 FRAMES = 5
@@ -52,7 +52,7 @@ def test_message_check_names_what_is_missing():
 
 
 def test_tiny_cfl_sweep_brackets_the_limit():
-    s = bs.cfl_sweep("pcisph", "off", frames=FRAMES, tol=0.25, scan=0.25, beyond=(), extra=TINY)
+    s = bs.cfl_sweep("pcisph", "off", frames=FRAMES, tol=0.25, scan=0.25, extra=TINY)
     assert [t["cfl"] for t in s["trials"]] == [1.0, 0.75, 0.5], "CFL 1, then down by 0.25 to two stable values in a row"
     assert s["largest_stable_cfl"] == 0.75 and s["smallest_unstable_cfl"] == 1.0, s
     assert s["detector"]["outcome"] == "detector" and s["detector"]["message_check"]["clear"], s["detector"]
@@ -69,17 +69,27 @@ def test_confinement_classes():
     assert bs.classify_confinement({**base, "outcome": "detector"}, 0.01) == "detector"
 
 
+def _main(argv) -> int:
+    """The benchmark as ``turbsph bench stability ARGV`` runs it (parser and entry point)."""
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    bs.add_arguments(ap)
+    return bs.run(ap.parse_args(argv))
+
+
 def test_benchmark_entry_point_writes_json_and_markdown(tmp_path):
     md = tmp_path / "stability.md"
     md.write_text(f"# Stability\n\nhand-written text\n\n{bs.RESULTS_BEGIN}\nold\n{bs.RESULTS_END}\n\nmore text\n")
     out = tmp_path / "stability.json"
-    code = bs.main([
+    code = _main([
         "--frames", "5", "--set", "particles.spacing=0.04", "--solvers", "pcisph", "--turbulence", "off", "--tol", "0.5", "--scan", "0.5",
-        "--beyond", "", "--epsilons", "0,5", "--runaway", "0.6", "--json", str(out), "--markdown", str(md), "--machine", "test VM",
+        "--epsilons", "0,5", "--runaway", "0.6", "--json", str(out), "--markdown", str(md), "--machine", "test VM",
     ])
     assert code == 0
     result = json.loads(out.read_text())
     assert result["machine"]["description"] == "test VM" and result["particles"] == 420
+    assert {"cpu", "logical_cpus", "warp", "device"} <= set(result["machine"]) and result["detector_failures"] == []
     (sweep,) = result["cfl_sweeps"]
     assert sweep["solver"] == "pcisph" and sweep["smallest_unstable_cfl"] == 1.0
     conf = result["confinement"]
@@ -89,5 +99,20 @@ def test_benchmark_entry_point_writes_json_and_markdown(tmp_path):
     text = md.read_text()
     assert text.startswith("# Stability\n\nhand-written text") and text.rstrip().endswith("more text")
     assert "old" not in text and "### Largest stable CFL number" in text and "| PCISPH | off |" in text
-    assert bs.main(["--render", str(out), "--markdown", str(md)]) == 0, "re-rendering a saved result runs nothing"
+    assert _main(["--render", str(out), "--markdown", str(md)]) == 0, "re-rendering a saved result runs nothing"
     assert md.read_text() == text
+
+
+def test_an_unclear_detector_message_is_a_failed_case():
+    """The exit status is 3 when the unstable run just above a limit did not end in the detector's clear message.
+
+    Broken on purpose: ``detector_failures`` returning [] always made this fail.
+    """
+    clear = {"clear": True, "missing": []}
+    sweep = {"solver": "pcisph", "turbulence": "off",
+             "detector": {"cfl": 1.0, "outcome": "detector", "message": "m", "message_check": clear, "frames_before_were_finite": True}}
+    assert bs.detector_failures([sweep], None) == []
+    unclear = {**sweep, "detector": {**sweep["detector"], "message_check": {"clear": False, "missing": ["position"]}}}
+    assert bs.detector_failures([unclear], None) == ["pcisph turbulence off at CFL 1: detector"]
+    nonfinite = {**sweep, "detector": {**sweep["detector"], "outcome": "non-finite frame", "frames_before_were_finite": False}}
+    assert len(bs.detector_failures([nonfinite], None)) == 1

@@ -39,3 +39,39 @@ def test_dam_break_surge_front():
     # the front moves monotonically forward until it reaches the far wall
     z = r["Z"]
     assert all(b >= a - 1e-3 for a, b in zip(z, z[1:]))
+
+
+def test_reference_data_travel_with_the_package():
+    """The reference files are read from pipelines/data/validation/ (installed with the package), not from outside the clone.
+    Broken on purpose: the old default, REPO.parent / "shared" / "validation", made this fail."""
+    import os
+    from pathlib import Path
+
+    import pipelines
+
+    package_data = Path(pipelines.__file__).resolve().parent / "data" / "validation"
+    if not os.environ.get("TURBSPH_VALIDATION_DIR"):
+        assert vc.VALIDATION == package_data
+    for name in ("README.md", "dam_break_surge_front.csv", "tgv3d_re1600_spectral_512.gdiag"):
+        assert (package_data / name).is_file(), name
+    assert set(vc.load_surge_front()) == {"ko1996", "mm_a1.125in", "mm_a2.25in"}
+    ref = vc.load_tgv3d_reference()
+    assert ref.shape[1] == 4 and ref[0, 1] == pytest.approx(0.125, abs=1e-4)  # E(0) = U0^2 / 8
+
+
+def test_taylor_green_3d_scene_sets_the_reference_field():
+    """sample_scenes/taylor_green_3d.toml's initial_flow gives validation.taylor_green_3d_velocity at every particle, to one
+    float32 rounding (the scene evaluates it at the float64 lattice, the frame stores float32 positions).
+    Broken on purpose: the scene's amplitude set to 1.01 (--set initial_flow.amplitude=1.01) made this fail."""
+    import numpy as np
+
+    from solver.scene import load_scene
+    from solver.simulation import Simulation
+    from pipelines.bench.common import sample_scene
+
+    sim = Simulation(load_scene(sample_scene("taylor_green_3d.toml"), vc.taylor_green_3d_overrides(12)), device="cpu")
+    frame = sim.frame()
+    expected = vc.taylor_green_3d_velocity(frame.positions.astype(np.float64))
+    assert len(expected) == 12**3
+    assert np.abs(frame.point_data["velocity"] - expected).max() < 2.5e-7
+    assert np.abs(expected).max() > 0.5  # a real field, not zeros on both sides

@@ -1,15 +1,13 @@
 """Shared runners for the accuracy cases, used by tests/test_validation.py.
 
 The runners live in :mod:`pipelines.validation`, so that the accuracy benchmark
-(``python -m pipelines.bench_accuracy``) and the tests run the same code; this
-module re-exports them under the names the tests use.
+(``turbsph bench accuracy``) and the tests run the same code; this module
+re-exports them under the names the tests use.
 """
 
 from __future__ import annotations
 
 from pipelines.validation import (  # noqa: F401
-    REPO,
-    SCENES,
     VALIDATION,
     load_surge_front,
     load_tgv3d_reference,
@@ -21,4 +19,5 @@ from pipelines.validation import (  # noqa: F401
     run_taylor_green,
     run_taylor_green_3d,
     taylor_green_3d_overrides,
+    taylor_green_3d_velocity,
 )

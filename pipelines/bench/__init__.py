@@ -1,6 +1,9 @@
-"""``turbsph bench ...``: the benchmarks' subcommands, one table (name, module, help).
+"""``turbsph bench ...``: the benchmarks' subcommands, one table (name, module, entry, help).
 
-Each benchmark module has ``add_arguments(parser)`` and ``run(args) -> exit code``.
+Each benchmark is a module of this package with an ``add_*arguments(parser)`` and an entry
+``run(args) -> exit code``; they share :mod:`pipelines.bench.common` (hardware record, JSON,
+tables, exit codes). Exit codes: 0 every case ran, 2 bad input (one line), 3 a case failed
+(it is in the table and the JSON with its reason).
 """
 
 from __future__ import annotations
@@ -8,13 +11,16 @@ from __future__ import annotations
 import argparse
 import importlib
 
-#: subcommand -> (module, entry function, help)
+#: subcommand -> (module, argument function, entry function, help)
 COMMANDS = {
-    "accuracy": ("pipelines.bench_accuracy", "run", "run time against error for the validation cases"),
-    "speed": ("pipelines.bench_speed", "run_sweep", "particle-steps/s, per-pass time and memory per particle over scene sizes"),
-    "poisson": ("pipelines.bench_poisson", "run_from_args", "instant-kernel generation time against particle count (O(N) check)"),
-    "long-run": ("pipelines.bench_long_run", "run_from_args", "run a scene N steps; energy and health per frame"),
-    "stability": ("pipelines.bench_stability", "run_from_args", "largest stable CFL per solver and turbulence setting; safe confinement range"),
+    "accuracy": ("pipelines.bench.accuracy", "add_arguments", "run", "run time against error for the validation cases"),
+    "speed": ("pipelines.bench.speed", "add_arguments", "run_sweep", "particle-steps/s, per-pass time and memory per particle over scene sizes"),
+    "frames": ("pipelines.bench.speed", "add_frames_arguments", "run_frames_command",
+               "seconds per whole frame of one scene, or its conventional/method pair (Table 1's definition)"),
+    "poisson": ("pipelines.bench.poisson", "add_arguments", "run", "instant-kernel generation time against particle count (O(N) check)"),
+    "long-run": ("pipelines.bench.long_run", "add_arguments", "run", "run a scene N steps; energy and health per frame"),
+    "stability": ("pipelines.bench.stability", "add_arguments", "run", "largest stable CFL per solver and turbulence setting; safe confinement range"),
+    "peer": ("pipelines.bench.peer", "add_arguments", "run", "the dam break against SPlisHSPlasH (pip install pysplishsplash) on the CPU"),
 }
 
 
@@ -22,11 +28,12 @@ def add_bench_commands(sub, parser_class=argparse.ArgumentParser) -> None:
     """Add ``bench`` and its subcommands to the CLI's subparsers ``sub``."""
     bench = sub.add_parser("bench", help="benchmarks: accuracy against references, speed, stability")
     bench_sub = bench.add_subparsers(dest="bench", parser_class=parser_class)
-    for name, (module, _, text) in COMMANDS.items():
-        importlib.import_module(module).add_arguments(bench_sub.add_parser(name, help=text))
+    for name, (module, arguments, _, text) in COMMANDS.items():
+        parser = bench_sub.add_parser(name, help=text, description=text)
+        getattr(importlib.import_module(module), arguments)(parser)
 
 
 def run_bench_command(args) -> int:
     """Run the benchmark ``args.bench`` names; its exit code."""
-    module, entry, _ = COMMANDS[args.bench]
+    module, _, entry, _ = COMMANDS[args.bench]
     return getattr(importlib.import_module(module), entry)(args)

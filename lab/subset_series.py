@@ -1,6 +1,6 @@
 """Rewrite a run folder's .pvd files to list only the frames whose files are present.
 
-    python -m pipelines.device_runs.subset_series RUN_DIR [RUN_DIR ...]
+    python lab/subset_series.py RUN_DIR [RUN_DIR ...]      # with turbsph importable (installed, or PYTHONPATH=.)
 
 For run folders copied back from a GPU machine with a subset of their frames
 (the device tool returns at most 64 MiB): the figure commands and ParaView

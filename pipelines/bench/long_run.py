@@ -6,18 +6,28 @@ Per frame: simulated time, steps so far, particles, kinetic energy [J],
 kinetic energy per particle [J], gravitational potential energy [J] (datum:
 the domain floor), largest speed [m/s], mean and peak density deviation
 (rho/rho0 - 1). The run ends after ``--steps`` steps, or when the solver's
-instability detector fires (the message is recorded and the exit status is 1).
+instability detector fires (the message is recorded and the exit status is 3).
 Imports no VTK; ``--plot`` needs matplotlib.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
-import sys
 import time
+
+from .common import (
+    EXIT_CASE_FAILED,
+    EXIT_OK,
+    bad_input,
+    fluid_energies,
+    hardware,
+    log,
+    markdown_table,
+    resolve_device,
+    scene_argument,
+    source_version,
+    write_json,
+)
 
 
 def long_run(scene_path: str, *, steps: int, device: str, overrides=(), max_wall_seconds: float | None = None, log=None, checkpoint=None) -> dict:
@@ -29,7 +39,6 @@ def long_run(scene_path: str, *, steps: int, device: str, overrides=(), max_wall
     import numpy as np
     import warp as wp
 
-    from pipelines.bench_stability import fluid_energies
     from solver.scene import load_scene
     from solver.simulation import Simulation, SimulationError
 
@@ -67,7 +76,7 @@ def long_run(scene_path: str, *, steps: int, device: str, overrides=(), max_wall
             "method": scene.solver.method, "device": str(sim.device), "device_name": getattr(sim.device, "name", str(sim.device)),
             "target_steps": steps, "steps": sim.stats.steps, "frames": frame_index, "simulated_seconds": sim.time,
             "wall_seconds": time.perf_counter() - t0, "outcome": outcome, "message": message, "records": records,
-            "host": platform.node(), "warp": wp.config.version, "date": time.strftime("%Y-%m-%d"),
+            "date": time.strftime("%Y-%m-%d"),
         }
 
     record(0)
@@ -119,41 +128,39 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("scene", help="scene file, e.g. sample_scenes/dam_break.toml")
     ap.add_argument("--steps", type=int, default=100_000, help="steps to run (whole frames; default 100000)")
     ap.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
-    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="scene override, e.g. emitters.0.stop=1000")
     ap.add_argument("--label", default="", help="name of this run in the JSON and the plot")
     ap.add_argument("--max-wall-seconds", type=float, default=None, help="stop after this much wall time (outcome 'wall limit')")
-    ap.add_argument("--json", help="write the result here (JSON)")
+    ap.add_argument("--json", help="write the result here (JSON; rewritten every 100 frames)")
     ap.add_argument("--plot", help="write a PNG of energy and speed against time (needs matplotlib)")
 
 
-def run_from_args(args) -> int:
-    import warp as wp
-
-    wp.config.quiet = True
-    from solver.simulation import default_device
-
+def run(args) -> int:
+    """``turbsph bench long-run``; exit 3 when the detector fired."""
     if args.steps < 1:
-        print("turbsph: error: --steps must be at least 1", file=sys.stderr)
-        return 2
-    log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
-    def save(result: dict) -> None:
-        result["label"] = args.label
-        if args.json:
-            with open(args.json + ".partial", "w") as fh:
-                json.dump(result, fh)
-            os.replace(args.json + ".partial", args.json)
+        raise bad_input("--steps must be at least 1")
+    device = resolve_device(args.device)
+    scene = scene_argument(args.scene)
+    extra = {"label": args.label, "hardware": hardware(device), "source": source_version()}
 
-    r = long_run(args.scene, steps=args.steps, device=args.device or default_device(), overrides=args.overrides,
+    def save(result: dict) -> None:
+        result.update(extra)
+        if args.json:
+            write_json(args.json, result)
+
+    r = long_run(scene, steps=args.steps, device=device, overrides=args.overrides,
                  max_wall_seconds=args.max_wall_seconds, log=log, checkpoint=save)
-    r["label"] = args.label
+    save(r)
     last = r["records"][-1]
     kes = [rec["kinetic_energy_per_particle"] for rec in r["records"][1:]] or [0.0]
-    print(f"{r['scene']} {args.label}: {r['outcome']} after {r['steps']:,} steps ({r['frames']} frames, {r['simulated_seconds']:.2f} s simulated, "
-          f"{r['wall_seconds']:.0f} s wall on {r['device_name']}); KE/particle max {max(kes):.3g} J, last {last['kinetic_energy_per_particle']:.3g} J; "
-          f"largest speed {max(rec['max_speed'] for rec in r['records']):.3g} m/s")
+    print(markdown_table(
+        ["scene", "label", "outcome", "steps", "frames", "simulated s", "wall s", "device", "max KE/particle [J]", "last KE/particle [J]",
+         "largest speed [m/s]"],
+        [[r["scene"], args.label, r["outcome"], f"{r['steps']:,}", r["frames"], f"{r['simulated_seconds']:.2f}", f"{r['wall_seconds']:.0f}",
+          r["device_name"], f"{max(kes):.3g}", f"{last['kinetic_energy_per_particle']:.3g}",
+          f"{max(rec['max_speed'] for rec in r['records']):.3g}"]], "lllrrrrlrrr"))
     if r["message"]:
         print(r["message"])
-    save(r)
     if args.plot:
         plot_long_runs([r], args.plot)
-    return 1 if r["outcome"] == "detector" else 0
+    return EXIT_CASE_FAILED if r["outcome"] == "detector" else EXIT_OK

@@ -1,12 +1,14 @@
-"""Where a frame's time goes beyond its steps (GPU measurement tool; docs/performance.md, Finding 12).
+"""Where a frame's time goes beyond its steps: a lab measurement (docs/lab/log.md, "frame phases").
 
-    python -m pipelines.device_runs.frame_phases --sizes 24k,1M --json phases.json
+    python lab/frame_phases.py --sizes 24k,1M --json phases.json      # from the repository root, on a GPU
+
 
 For the dam break with the full method at each size: the synchronised wall time of whole frames, of
 their steps (timed steps, ``run_steps``), of the per-frame work (cell sorting, instant-kernel
 regeneration split into the Poisson-disk sampler, the count read, the kernel grid build and the kernel
 volumes) and of the same sampler replayed as a captured CUDA graph (an experiment: the solver does not
-capture it). One JSON record per size.
+capture it). One JSON record per size. It reaches into the sampler's internals (the solver
+offers no public handle on them), which is why it is lab code and not a ``turbsph bench`` subcommand.
 """
 
 from __future__ import annotations
@@ -29,15 +31,15 @@ def _timed(fn, device, repeats: int) -> float:
 
 
 def measure(size: int, device: str, frames: int) -> dict:
-    import numpy as np
     import warp as wp
 
-    from pipelines.bench_speed import DEFAULT_SWEEP_SCENE, spacing_for_count
+    from pipelines.bench.common import sample_scene, spacing_for_count
     from solver.scene import load_scene
     from solver.simulation import Simulation
 
-    spacing, _ = spacing_for_count(DEFAULT_SWEEP_SCENE, size)
-    sim = Simulation(load_scene(DEFAULT_SWEEP_SCENE, [f"particles.spacing={spacing}"]), device=device)
+    scene = sample_scene("dam_break.toml")
+    spacing, _ = spacing_for_count(scene, size)
+    sim = Simulation(load_scene(scene, [f"particles.spacing={spacing}"]), device=device)
     dev = sim.device
     for _ in range(3):  # kernels loaded, graphs captured
         sim.advance_frame()
@@ -49,13 +51,13 @@ def measure(size: int, device: str, frames: int) -> dict:
     wp.synchronize_device(dev)
     frame_ms = 1e3 * (time.perf_counter() - t0) / frames
     steps_per_frame = (sim.stats.steps - steps_before) / frames
-    ik = sim.turbulence.kernels
-    x, n = sim.state.x, sim.state.count
+    ik = sim.instant_kernels
+    x, n = sim.state.x, sim.particle_count  # the sampler takes the position array itself
     rec = {
         "device_name": getattr(dev, "name", str(dev)), "particles": n, "graph": sim.use_graph, "frames": frames,
         "frame_ms": frame_ms, "steps_per_frame": steps_per_frame,
         "sort_ms": _timed(sim.sort_particles, dev, 5),
-        "regenerate_ms": _timed(lambda: ik.regenerate(x, n, seed=7), dev, 5),
+        "regenerate_ms": _timed(lambda: sim.regenerate_instant_kernels(seed=7), dev, 5),
         "sampler_ms": _timed(lambda: ik.sampler.sample(x, n, seed=7), dev, 5),
         "kernel_count": ik.count,
     }
@@ -64,7 +66,7 @@ def measure(size: int, device: str, frames: int) -> dict:
     rec["sampler_host_ms"] = 1e3 * (time.perf_counter() - t0)  # launches issued, not waited for
     rec["count_read_ms"] = _timed(lambda: int(ik.sampler.count.numpy()[0]), dev, 5)
     rec["kernel_grid_build_ms"] = _timed(lambda: ik.grid.build(ik.sampler.samples[: ik.count], ik.radius), dev, 5)
-    sim.state.frame_end.assign(np.array([1.0e30], dtype=np.float64))
+    sim.begin_free_run()
     sim.run_steps(3)
     rec["step_ms"] = _timed(lambda: sim.run_steps(1), dev, 20)
     if dev.is_cuda:
@@ -83,15 +85,14 @@ def measure(size: int, device: str, frames: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default="24k,1M")
-    ap.add_argument("--device", default="cuda")
-    ap.add_argument("--frames", type=int, default=10)
-    ap.add_argument("--json")
+    ap.add_argument("--sizes", default="24k,1M", help="particle counts (default 24k,1M)")
+    ap.add_argument("--device", default="cuda", help="Warp device (default cuda)")
+    ap.add_argument("--frames", type=int, default=10, help="timed whole frames (default 10)")
+    ap.add_argument("--json", help="write the records here (JSON)")
     args = ap.parse_args(argv)
-    import warp as wp
+    from pipelines.bench.common import init_warp, parse_sizes
 
-    wp.config.quiet = True
-    from pipelines.bench_speed import parse_sizes
+    init_warp()
 
     rows = []
     for size in parse_sizes(args.sizes):

@@ -1,6 +1,6 @@
 """Side-by-side CPU benchmark: turbsph against SPlisHSPlasH (PyPI ``pysplishsplash``) on the same dam break.
 
-    python -m pipelines.peer_splishsplash [--cases sph_wcsph,ours_wcsph,...] [--sim-time 0.5]
+    turbsph bench peer [--cases sph_wcsph,ours_wcsph,...] [--sim-time 0.5]
         [--json FILE] [--markdown FILE] [--threshold 0.3] [--retries 2]
 
 The scene is ``sample_scenes/dam_break.toml`` (conventional twin: turbulence off): tank
@@ -23,7 +23,8 @@ first step to the end of its last one (the first step, which may hold setup, is 
 of time, steps and simulated time alike). Before each run the harness waits until other
 processes use less than ``--threshold`` cores; the foreign load during a run is the
 machine's busy time (/proc/stat) minus the run's own CPU time; a disturbed run is repeated
-up to ``--retries`` times and the least disturbed attempt is kept.
+up to ``--retries`` times and the least disturbed attempt is kept. Exit status 3 when a case crashed
+or one of ours did not end ``ok``.
 """
 
 from __future__ import annotations
@@ -33,7 +34,6 @@ import csv
 import datetime
 import json
 import os
-import platform
 import resource
 import shutil
 import subprocess
@@ -46,8 +46,23 @@ from typing import Optional, Sequence
 
 from solver.scene import CONVENTIONAL_OVERRIDES
 
-REPO = Path(__file__).resolve().parent.parent
-SCENE_TOML = "sample_scenes/dam_break.toml"
+from .common import (
+    bad_input,
+    exit_status,
+    fmt,
+    hardware,
+    log,
+    markdown_table,
+    package_version,
+    sample_scene,
+    source_version,
+    write_json,
+    write_text,
+)
+
+#: the folder that holds pipelines/ and solver/ (the repository, or site-packages): the children's PYTHONPATH
+CODE_ROOT = Path(__file__).resolve().parents[2]
+SCENE_NAME = "dam_break.toml"
 GL_DISPATCH = "/lib/x86_64-linux-gnu/libGLdispatch.so.0"
 TANK_LO, TANK_HI = (0.0, 0.0, 0.0), (1.6, 1.0, 0.6)
 COLUMN_LO, COLUMN_HI = (0.0, 0.0, 0.0), (0.4, 0.8, 0.6)
@@ -133,7 +148,7 @@ def measured_run(cmd: Sequence[str], env: dict, timeout: float, log_path: Path) 
     c0 = _own_cpu()
     timed_out = False
     with open(log_path, "wb") as log:
-        proc = subprocess.Popen(list(cmd), cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(list(cmd), cwd=log_path.parent, env=env, stdout=log, stderr=subprocess.STDOUT)
         try:
             rc = proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
@@ -311,8 +326,8 @@ def run_sph_case(name: str, sim_time: float, work: Path, max_wall: float, wall_g
     scene_path = folder / "scene.json"
     scene_path.write_text(json.dumps(scene, indent=1))
     result_path = folder / "result.json"
-    env = dict(os.environ, OMP_NUM_THREADS="2", LD_PRELOAD=GL_DISPATCH, PYTHONPATH=str(REPO))
-    cmd = [sys.executable, "-m", "pipelines.peer_splishsplash", "--child", str(scene_path), "--child-result", str(result_path),
+    env = dict(os.environ, OMP_NUM_THREADS="2", LD_PRELOAD=GL_DISPATCH, PYTHONPATH=str(CODE_ROOT))
+    cmd = [sys.executable, "-m", "pipelines.bench.peer", "--child", str(scene_path), "--child-result", str(result_path),
            "--sim-time", repr(sim_time), "--max-wall", repr(max_wall), "--child-out", str(folder / "out")]
     proc = measured_run(cmd, env, max_wall + 180, folder / "stdout.txt")
     row = {"case": name, "label": case["label"], "tool": "SPlisHSPlasH", "wall_gap": wall_gap, "scene": scene, "process": proc}
@@ -351,15 +366,16 @@ def run_our_case(name: str, sim_time: float, work: Path, max_wall: float) -> dic
     import tomllib
 
     case = OUR_CASES[name]
-    with open(REPO / SCENE_TOML, "rb") as fh:
+    scene_file = str(sample_scene(SCENE_NAME))
+    with open(scene_file, "rb") as fh:
         frame_rate = float(tomllib.load(fh)["output"]["frame_rate"])
     frames = round(sim_time * frame_rate)
     out = work / name
-    cmd = [sys.executable, "-m", "pipelines.cli", "run", SCENE_TOML, "--device", "cpu", "--frames", str(frames),
+    cmd = [sys.executable, "-m", "pipelines.cli", "run", scene_file, "--device", "cpu", "--frames", str(frames),
            "--out", str(out), "--overwrite", "--quiet"]
     for s in case["sets"]:
         cmd += ["--set", s]
-    env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="2")
+    env = dict(os.environ, PYTHONPATH=str(CODE_ROOT), OMP_NUM_THREADS="2")
     out.mkdir(parents=True, exist_ok=True)
     proc = measured_run(cmd, env, max_wall + 180, work / f"{name}.stdout.txt")
     row = {"case": name, "label": case["label"], "tool": "turbsph", "command": " ".join(cmd[1:]), "overrides": case["sets"],
@@ -458,62 +474,37 @@ def ratios(rows: dict) -> list[dict]:
     return out
 
 
-def _fmt(v, spec: str) -> str:
-    return "–" if v is None else format(v, spec)
-
-
 def markdown(result: dict) -> str:
     """The results table and the ratios, as Markdown."""
-    lines = ["| case | status | boundary | particles | steps | sim s | stepping wall s | wall s / sim s | particle-steps/s | ms/step | mean dt ms | iters/step | max speed m/s | max ρ/ρ0 | foreign load (cores) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = []
     for name, r in result["cases"].items():
-        if r["tool"] == "SPlisHSPlasH":
-            bnd = {0: "Akinci particles", 2: "volume maps"}.get(SPH_CASES[name]["boundary"], "?")
-        else:
-            bnd = "Akinci particles"
+        bnd = {0: "Akinci particles", 2: "volume maps"}.get(SPH_CASES[name]["boundary"], "?") if r["tool"] == "SPlisHSPlasH" else "Akinci particles"
         nb = "+".join(str(b) for b in r.get("boundary_particles", []) if b)
-        lines.append(
-            f"| {r['label']} | {r['status']}{' (disturbed)' if r.get('disturbed') else ''} | {bnd}{f' ({nb})' if nb else ''} | "
-            f"{_fmt(r.get('particles'), ',')} | {_fmt(r.get('steps'), ',')} | {_fmt(r.get('sim_s'), '.3f')} | {_fmt(r.get('wall_s'), '.1f')} | "
-            f"{_fmt(r.get('wall_per_sim_s'), '.1f')} | {_fmt(r.get('particle_steps_per_s'), ',.0f')} | {_fmt(r.get('ms_per_step'), '.1f')} | "
-            f"{_fmt(r.get('mean_dt_ms'), '.3f')} | {_fmt(r.get('iterations_per_step'), '.1f')} | {_fmt(r.get('max_speed'), '.2f')} | "
-            f"{_fmt(r.get('max_density_ratio'), '.3f')} | {r['process']['foreign_cores']:.2f} (tries {', '.join(f'{x:.2f}' for x in r.get('attempt_foreign_cores', []))}) |")
-    lines += ["", "| ratio (ours / theirs) | wall s per sim s | particle-steps per s |", "|---|---|---|"]
-    for q in result["ratios"]:
-        lines.append(f"| {q['what']}: {q['ours']} / {q['theirs']} | {q['wall_per_sim_s_ratio']:.2f} | {q['particle_steps_per_s_ratio']:.2f} |")
+        tries = ", ".join(f"{x:.2f}" for x in r.get("attempt_foreign_cores", []))
+        rows.append([r["label"], r["status"] + (" (disturbed)" if r.get("disturbed") else ""), bnd + (f" ({nb})" if nb else ""),
+                     fmt(r.get("particles"), ","), fmt(r.get("steps"), ","), fmt(r.get("sim_s"), ".3f"), fmt(r.get("wall_s"), ".1f"),
+                     fmt(r.get("wall_per_sim_s"), ".1f"), fmt(r.get("particle_steps_per_s"), ",.0f"), fmt(r.get("ms_per_step"), ".1f"),
+                     fmt(r.get("mean_dt_ms"), ".3f"), fmt(r.get("iterations_per_step"), ".1f"), fmt(r.get("max_speed"), ".2f"),
+                     fmt(r.get("max_density_ratio"), ".3f"), f"{r['process']['foreign_cores']:.2f} (tries {tries})"])
+    cases = markdown_table(["case", "status", "boundary", "particles", "steps", "sim s", "stepping wall s", "wall s / sim s", "particle-steps/s",
+                            "ms/step", "mean dt ms", "iters/step", "max speed m/s", "max ρ/ρ0", "foreign load (cores)"], rows)
+    ratio_rows = [[f"{q['what']}: {q['ours']} / {q['theirs']}", f"{q['wall_per_sim_s_ratio']:.2f}", f"{q['particle_steps_per_s_ratio']:.2f}"]
+                  for q in result["ratios"]]
+    text = cases + "\n\n" + markdown_table(["ratio (ours / theirs)", "wall s per sim s", "particle-steps per s"], ratio_rows)
     errors = [r["error"] for r in result["cases"].values() if r.get("error")]
     if errors:
-        lines += [""] + [f"* {e}" for e in errors]
-    return "\n".join(lines) + "\n"
+        text += "\n\n" + "\n".join(f"* {e}" for e in errors)
+    return text + "\n"
 
 
 def machine_info() -> dict:
-    """CPU, cores, versions and the turbsph revision."""
-    model = None
-    try:
-        with open("/proc/cpuinfo") as fh:
-            model = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), None)
-    except OSError:
-        pass
-
-    def version(dist: str) -> Optional[str]:
-        try:
-            return metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            return None
-
-    try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=10).stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        rev = None
-    return {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), "cpu": model,
-            "cores": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-            "pysplishsplash": version("pysplishsplash"), "warp-lang": version("warp-lang"), "numpy": version("numpy"),
-            "turbsph_revision": rev, "omp_num_threads_splishsplash": 2}
+    """The hardware record, the peer's version and the turbsph revision."""
+    return {**hardware("cpu"), "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "pysplishsplash": package_version("pysplishsplash"), "turbsph_revision": source_version()["commit"],
+            "omp_num_threads_splishsplash": 2}
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m pipelines.peer_splishsplash", description=__doc__.splitlines()[0])
+def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--cases", default=",".join(DEFAULT_CASES), help=f"comma-separated, run in this order (default {','.join(DEFAULT_CASES)})")
     ap.add_argument("--sim-time", type=float, default=0.5, help="simulated seconds per run (default 0.5)")
     ap.add_argument("--max-wall", type=float, default=400.0, help="wall-time cap of one run's stepping, s (default 400)")
@@ -521,35 +512,32 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--wcsph-dt", type=float, default=5e-4, help="SPlisHSPlasH WCSPH's fixed time step, s (default 5e-4)")
     ap.add_argument("--threshold", type=float, default=0.3, help="foreign load (cores) that makes a run disturbed (default 0.3)")
     ap.add_argument("--retries", type=int, default=2, help="repeats of a disturbed run (default 2)")
-    ap.add_argument("--json", help="write every case's config and results here")
+    ap.add_argument("--json", help="write every case's config and results, with the hardware, here")
     ap.add_argument("--markdown", help="write the table and ratios here")
     ap.add_argument("--workdir", help="keep scenes, logs and run folders here (default: a temporary folder, removed)")
-    ap.add_argument("--child", help=argparse.SUPPRESS)
-    ap.add_argument("--child-result", help=argparse.SUPPRESS)
-    ap.add_argument("--child-out", help=argparse.SUPPRESS)
-    args = ap.parse_args(argv)
-    if args.child:
-        return child_main(Path(args.child), Path(args.child_result), args.sim_time, args.max_wall, Path(args.child_out))
 
+
+def failed_cases(result: dict) -> list[str]:
+    """Cases that crashed, and our cases that did not end ok."""
+    return [f"{name}: {r['status']}" for name, r in result["cases"].items()
+            if r["status"] == "crashed" or (r["tool"] == "turbsph" and r["status"] != "ok")]
+
+
+def run(args) -> int:
+    """``turbsph bench peer``; exit 3 when a case failed."""
     names = [c.strip() for c in args.cases.split(",") if c.strip()]
     unknown = [c for c in names if c not in SPH_CASES and c not in OUR_CASES]
-    if unknown:
-        print(f"peer_splishsplash: error: unknown case(s) {', '.join(unknown)}; known: {', '.join(list(SPH_CASES) + list(OUR_CASES))}", file=sys.stderr)
-        return 2
+    if unknown or not names:
+        raise bad_input(f"bench peer: unknown case(s) {', '.join(unknown) or '(none)'}; known: {', '.join(list(SPH_CASES) + list(OUR_CASES))}")
     if any(c in SPH_CASES for c in names):
         try:
             unitbox_path()
         except (metadata.PackageNotFoundError, FileNotFoundError) as err:
-            print(f"peer_splishsplash: error: pysplishsplash is not usable here ({err}); pip install pysplishsplash", file=sys.stderr)
-            return 2
-
-    def log(msg: str) -> None:
-        print(msg, file=sys.stderr, flush=True)
-
+            raise bad_input(f"bench peer: pysplishsplash is not usable here ({err}); pip install pysplishsplash") from None
     work = Path(args.workdir) if args.workdir else Path(tempfile.mkdtemp(prefix="peer_sph_"))
     work.mkdir(parents=True, exist_ok=True)
-    result = {"machine": machine_info(), "sim_time": args.sim_time, "threshold_cores": args.threshold,
-              "scene": {"turbsph": SCENE_TOML, "tank": [TANK_LO, TANK_HI], "column": [COLUMN_LO, COLUMN_HI], "spacing": 2 * RADIUS,
+    result = {"benchmark": "peer", "machine": machine_info(), "sim_time": args.sim_time, "threshold_cores": args.threshold,
+              "scene": {"turbsph": f"sample_scenes/{SCENE_NAME}", "tank": [TANK_LO, TANK_HI], "column": [COLUMN_LO, COLUMN_HI], "spacing": 2 * RADIUS,
                         "rho0": RHO0, "nu": NU, "gravity": -9.81, "splishsplash_wall_gap": args.wall_gap},
               "cases": {}}
     try:
@@ -557,6 +545,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             log(f"{name} ...")
             result["cases"][name] = run_case(name, args.sim_time, work, args.max_wall, args.threshold, args.retries, log,
                                               wall_gap=args.wall_gap, wcsph_dt=args.wcsph_dt)
+            if args.json:
+                write_json(args.json, result)
     finally:
         if not args.workdir:
             shutil.rmtree(work, ignore_errors=True)
@@ -564,13 +554,26 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     text = markdown(result)
     print(text)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=1, default=str))
+        write_json(args.json, result)
     if args.markdown:
-        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.markdown).write_text(text)
-    return 0
+        write_text(args.markdown, text)
+    failed = failed_cases(result)
+    for f in failed:
+        log(f"failed: {f}")
+    return exit_status(len(failed))
+
+
+def _child(argv: Optional[Sequence[str]] = None) -> int:
+    """``python -m pipelines.bench.peer --child SCENE ...``: one SPlisHSPlasH run in its own process (see :func:`run_sph_case`)."""
+    ap = argparse.ArgumentParser(prog="python -m pipelines.bench.peer")
+    ap.add_argument("--child", required=True, help="SPlisHSPlasH scene (JSON)")
+    ap.add_argument("--child-result", required=True, help="where to write the run's figures (JSON)")
+    ap.add_argument("--child-out", required=True, help="SPlisHSPlasH's output folder")
+    ap.add_argument("--sim-time", type=float, required=True, help="simulated seconds")
+    ap.add_argument("--max-wall", type=float, required=True, help="wall-time cap, s")
+    args = ap.parse_args(argv)
+    return child_main(Path(args.child), Path(args.child_result), args.sim_time, args.max_wall, Path(args.child_out))
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_child())

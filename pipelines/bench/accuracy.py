@@ -1,6 +1,6 @@
 """Accuracy benchmark: run time against error for every validation case and a set of solver settings.
 
-    python -m pipelines.bench_accuracy [--cases hydrostatic,taylor_green_2d,surge_front,poiseuille,taylor_green_3d]
+    turbsph bench accuracy [--cases hydrostatic,taylor_green_2d,surge_front,poiseuille,taylor_green_3d]
         [--quick] [--out DIR] [--device cpu] [--replot]
 
 For each case (``pipelines/validation.py``) a plan of configurations is run: a particle-spacing ladder
@@ -17,7 +17,9 @@ and its error against the case's reference. Written to DIR (default ``runs/bench
 
 ``--quick`` runs the coarsest level and one variant of each case over a shorter time (the tests use it).
 A configuration that goes unstable is recorded with ``status = "unstable"`` and its message, and the
-sweep goes on. Exit status: 0 done (even with unstable runs), 2 bad arguments.
+sweep goes on (an unstable configuration is a result). A configuration that fails otherwise (an error,
+a missing scene or reference file, a non-finite error measure) is recorded with ``status = "failed"``.
+Exit status: 0 every configuration ran (even unstable ones), 3 one or more failed, 2 bad arguments.
 """
 
 from __future__ import annotations
@@ -28,12 +30,12 @@ import datetime as _dt
 import json
 import math
 import os
-import platform
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional, Sequence
+
+from .common import bad_input, exit_status, fmt, hardware, log as _stderr, resolve_device, source_version, write_json
 
 SCHEMA = "turbsph-bench-accuracy/1"
 TURBULENCE_ON = ("turbulence.normal.k=1.0", "turbulence.small.k=0.05", "turbulence.large.k=0.5")
@@ -119,7 +121,7 @@ def _hydro_overrides(d: float) -> list[str]:
 
 
 def _run_hydrostatic(cfg: Config, quick: bool, device: str) -> dict:
-    from . import validation as v
+    v = _validation()
 
     frames = 10 if quick else 15
     ov = _hydro_overrides(cfg.level) + [o for o in cfg.overrides() if not o.startswith("solver.method=")] + [f"output.frames={frames}"]
@@ -130,7 +132,7 @@ def _run_hydrostatic(cfg: Config, quick: bool, device: str) -> dict:
 
 
 def _run_tgv2d(cfg: Config, quick: bool, device: str) -> dict:
-    from . import validation as v
+    v = _validation()
 
     d = cfg.level
     layers = max(5, int(math.floor(2 * cfg.support_factor)) + 1)
@@ -140,7 +142,7 @@ def _run_tgv2d(cfg: Config, quick: bool, device: str) -> dict:
 
 
 def _run_surge(cfg: Config, quick: bool, device: str) -> dict:
-    from . import validation as v
+    v = _validation()
 
     d = cfg.level
     z = 5 * d
@@ -149,7 +151,7 @@ def _run_surge(cfg: Config, quick: bool, device: str) -> dict:
 
 
 def _run_poiseuille(cfg: Config, quick: bool, device: str) -> dict:
-    from . import validation as v
+    v = _validation()
 
     layers = max(5, int(math.floor(2 * cfg.support_factor)) + 1)
     ov = v.poiseuille_overrides(cfg.level, length_layers=max(6, layers), depth_layers=layers)
@@ -157,7 +159,7 @@ def _run_poiseuille(cfg: Config, quick: bool, device: str) -> dict:
 
 
 def _run_tgv3d(cfg: Config, quick: bool, device: str) -> dict:
-    from . import validation as v
+    v = _validation()
 
     ov = v.taylor_green_3d_overrides(int(cfg.level)) + cfg.overrides()
     r = v.run_taylor_green_3d(ov, t_end=0.5 if quick else 3.0, device=device, warmup=True)
@@ -304,7 +306,7 @@ CASES: dict[str, Case] = {
         plan=_plan_tgv3d,
         notes="DNS: E(3) = 0.1231 (1.6 % below E(0) = 0.125); mean -dE/dt over [1, 3] = 8.0e-4, over [2, 3] = 9.3e-4. "
         "A negative dissipation ratio means the energy grows (confinement adds more than SPH dissipates).",
-        derive=lambda series: __import__("pipelines.validation", fromlist=["tgv3d_metrics"]).tgv3d_metrics(series["times"], series["energy"]),
+        derive=lambda series: _validation().tgv3d_metrics(series["times"], series["energy"]),
     ),
 }
 
@@ -318,43 +320,11 @@ class _Unstable(RuntimeError):
 # ----------------------------------------------------------------------------------------
 
 
-def hardware() -> dict:
-    """What the timings were measured on."""
-    import warp as wp
+def _validation():
+    """pipelines.validation (imported when a case runs: it imports the solver)."""
+    from pipelines import validation
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "logical_cpus": os.cpu_count(),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "warp": wp.config.version,
-        "threads": "Warp CPU backend: each kernel launch runs on one thread",
-        "host": platform.node(),
-    }
-
-
-def source_version() -> dict:
-    """The commit the sweep ran on and whether solver/ had uncommitted changes when it started."""
-    import subprocess
-
-    repo = Path(__file__).resolve().parents[1]
-
-    def git(*args: str) -> str:
-        try:
-            return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True, timeout=10).stdout.strip()
-        except (OSError, subprocess.SubprocessError):
-            return ""
-
-    return {"commit": git("rev-parse", "HEAD"), "solver_dirty": bool(git("status", "--porcelain", "--", "solver"))}
+    return validation
 
 
 _SERIES_KEYS = {"times", "ke_ratio", "T", "Z", "l2", "energy", "energy_dns", "dissipation", "dissipation_dns", "profile_y", "profile_u", "profile_u_exact"}
@@ -437,22 +407,12 @@ def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
 # ----------------------------------------------------------------------------------------
 
 
-def _fmt(value, kind: str) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    if kind == "pct":
-        return f"{100 * value:.1f} %"
-    if kind == "spct":
-        return f"{100 * value:+.1f} %"
-    return format(value, kind)
-
-
 def markdown(result: dict) -> str:
     hw = result["hardware"]
     lines = [
         "# Accuracy benchmark",
         "",
-        f"Created {result['created']} by `python -m pipelines.bench_accuracy{' --quick' if result['quick'] else ''}`; "
+        f"Created {result['created']} by `turbsph bench accuracy{' --quick' if result['quick'] else ''}`; "
         f"device `{result['device']}`: {hw['cpu']}, {hw['logical_cpus']} logical CPUs, Warp {hw['warp']} ({hw['threads']}).",
         "Time = wall and process-CPU seconds of the stepping only (set-up, warm-up/compilation and the comparison excluded);",
         "Pareto = on the run-time (CPU) vs error front of its case. Status other than ok: the run went unstable (message in the JSON).",
@@ -473,7 +433,7 @@ def markdown(result: dict) -> str:
             if r["status"] != "ok":
                 lines.append(f"| {r['label']} | {r.get('particles') or '-'} | - | - | - | " + " | ".join(["-"] * len(cols)) + f" | {r['status']}: {r['message'][:90]} |")
                 continue
-            vals = [_fmt(r["error"] if k == case["error_key"] else r["metrics"].get(k), f) for k, _, f in cols]
+            vals = [fmt(r["error"] if k == case["error_key"] else r["metrics"].get(k), f) for k, _, f in cols]
             lines.append(
                 f"| {r['label']} | {r['particles']:,} | {r['steps']:,} | {r['wall_seconds']:.1f} | {r['cpu_seconds']:.1f} | "
                 + " | ".join(vals)
@@ -581,7 +541,7 @@ def plot_tgv3d(result: dict, path: Path) -> bool:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from .validation import load_tgv3d_reference
+    load_tgv3d_reference = _validation().load_tgv3d_reference
 
     ref = load_tgv3d_reference()
     t_max = max(max(r["series"]["times"]) for r in case["runs"] if r["status"] == "ok")
@@ -631,7 +591,7 @@ def plot_poiseuille(result: dict, path: Path) -> bool:
         if first:
             import numpy as np
 
-            from .validation import poiseuille_profile
+            poiseuille_profile = _validation().poiseuille_profile
 
             m = r["metrics"]
             D, c0 = m["half_width"], m["centre"]
@@ -653,11 +613,8 @@ def plot_poiseuille(result: dict, path: Path) -> bool:
 
 
 def write_outputs(result: dict, out: Path) -> list[Path]:
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "accuracy.json", out / "accuracy.md", out / "accuracy_pareto.png"]
-    tmp = out / "accuracy.json.tmp"
-    tmp.write_text(json.dumps(result, indent=1) + "\n")
-    os.replace(tmp, paths[0])
+    """accuracy.json, accuracy.md and the plots in ``out``; the paths written."""
+    paths = [write_json(out / "accuracy.json", result), out / "accuracy.md", out / "accuracy_pareto.png"]
     paths[1].write_text(markdown(result))
     plot_pareto(result, paths[2])
     if plot_tgv3d(result, out / "tgv3d_energy.png"):
@@ -665,6 +622,11 @@ def write_outputs(result: dict, out: Path) -> list[Path]:
     if plot_poiseuille(result, out / "poiseuille_profile.png"):
         paths.append(out / "poiseuille_profile.png")
     return paths
+
+
+def failed_runs(result: dict) -> list[str]:
+    """'case: configuration: message' of every run that failed (not the unstable ones: they are results)."""
+    return [f"{name}: {r['label']}: {r['message']}" for name, case in result["cases"].items() for r in case["runs"] if r["status"] == "failed"]
 
 
 # ----------------------------------------------------------------------------------------
@@ -682,58 +644,47 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace, log=None) -> int:
-    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    """``turbsph bench accuracy``; exit 3 when a configuration failed (unstable ones are results)."""
+    log = log or _stderr
     out = Path(args.out)
     if args.replot:
         src = out / "accuracy.json"
         if not src.is_file():
-            log(f"bench accuracy: error: {src} not found (run without --replot first)")
-            return 2
+            raise bad_input(f"bench accuracy --replot: {src} not found (run without --replot first)")
         result = json.loads(src.read_text())
         rederive(result)
         stamp = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         result["rederived"] = f"{stamp}: derived metrics and plotted errors recomputed from the stored series (--replot); runs and timings unchanged"
         for p in write_outputs(result, out):
             log(f"wrote {p}")
-        return 0
+        print(markdown(result))
+        return exit_status(len(failed_runs(result)))
     names = [c.strip() for c in args.cases.split(",") if c.strip()]
     unknown = [c for c in names if c not in CASES]
     if unknown or not names:
-        log(f"bench accuracy: error: unknown case {unknown[0] if unknown else '(none)'}; known: {', '.join(CASES)}")
-        return 2
-    import warp as wp
-
-    wp.config.log_level = getattr(wp, "LOG_WARNING", 30)  # no banner, no "Module ... load" lines
-    wp.config.quiet = True
-    wp.init()
+        raise bad_input(f"bench accuracy: unknown case {unknown[0] if unknown else '(none)'}; known: {', '.join(CASES)}")
+    device = resolve_device(args.device)
     result = {
         "schema": SCHEMA,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "quick": bool(args.quick),
-        "device": args.device,
-        "hardware": hardware(),
+        "device": device,
+        "hardware": hardware(device),
         "source": source_version(),
-        "command": " ".join(["python -m pipelines.bench_accuracy", *(sys.argv[1:] if __name__ == "__main__" else [])]),
+        "command": "turbsph bench accuracy" + (" --quick" if args.quick else "") + (f" --cases {args.cases}" if args.cases != ",".join(CASES) else ""),
         "cases": {},
     }
     t0 = time.perf_counter()
     for name in names:
         log(f"case {name} ...")
-        result["cases"][name] = run_case(CASES[name], quick=args.quick, device=args.device, log=log)
+        result["cases"][name] = run_case(CASES[name], quick=args.quick, device=device, log=log)
         result["total_seconds"] = time.perf_counter() - t0
         write_outputs(result, out)  # after every case: a long sweep keeps what it has
     for p in write_outputs(result, out):
         log(f"wrote {p}")
-    log(f"total {time.perf_counter() - t0:.0f} s")
-    return 0
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m pipelines.bench_accuracy", description=__doc__.splitlines()[0])
-    add_arguments(ap)
-    args = ap.parse_args(argv)
-    return run(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    print(markdown(result))
+    failed = failed_runs(result)
+    for f in failed:
+        log(f"failed: {f}")
+    log(f"total {time.perf_counter() - t0:.0f} s" + (f"; {len(failed)} configuration(s) failed" if failed else ""))
+    return exit_status(len(failed))
