@@ -145,7 +145,7 @@ hi = [0.78, 0.08, 0.24]
 """
     scene = load_scene(_write(tmp_path, text))
     sim = Simulation(scene, device="cpu")
-    shapes = sim._obstacle_shapes()
+    shapes = sim.boundary.shapes
     assert isinstance(shapes[2], geometry.TriangleMesh)
     meshes = sim.obstacle_meshes()
     assert len(meshes) == 4 and all(len(t) > 0 for _, _, t in meshes)
