@@ -15,8 +15,9 @@ from .turbulence.method import TurbulenceMethod
 SLACK_BYTES = 64 * 2**20  # the instant kernels' hash grid, Warp's own buffers
 
 
-def estimated_bytes(scene, model, capacity: int, boundary_count: int) -> int:
-    """Bytes a run of ``scene`` allocates for ``capacity`` particle slots and ``boundary_count`` boundary particles."""
+def per_particle_bytes(scene, model) -> int:
+    """Device bytes per particle slot, summed over the components that allocate per-slot arrays
+    (cell grids, boundary and instant kernels are counted separately by :func:`estimated_bytes`)."""
     per = State.BYTES_PER_PARTICLE
     per += 2 * (4 + model.neighbor_capacity * 4)  # fluid-fluid and fluid-boundary neighbour lists
     per += solver_class(scene.solver.method).bytes_per_particle(scene)
@@ -25,6 +26,12 @@ def estimated_bytes(scene, model, capacity: int, boundary_count: int) -> int:
     per += ParticleSources.bytes_per_particle(scene)
     if scene.solver.sort_every > 0 or ParticleSources.bytes_per_particle(scene):
         per += ParticleReorder.BYTES_PER_PARTICLE
+    return per
+
+
+def estimated_bytes(scene, model, capacity: int, boundary_count: int) -> int:
+    """Bytes a run of ``scene`` allocates for ``capacity`` particle slots and ``boundary_count`` boundary particles."""
+    per = per_particle_bytes(scene, model)
     cells = scene.solver.grid_cells_per_support
     grids = estimated_grid_bytes(scene.domain.lo, scene.domain.hi, model.support, capacity, cells)  # fluid
     pad = (0.5 + WALL_LAYERS) * model.spacing  # the wall layers lie outside the domain
