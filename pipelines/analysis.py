@@ -92,12 +92,20 @@ def read_run(run_dir: str | os.PathLike, *, kernels: bool = False) -> Series:
 
 
 def read_obstacles(run_dir: str | os.PathLike) -> list:
-    """Return the obstacle surfaces the scene wrote beside its series, as pyvista PolyData (may be empty)."""
+    """Return the obstacle surfaces the scene wrote beside its series, as pyvista PolyData (may be empty).
+
+    Not the domain walls (``<scene>_domain.vtp``, written by ``turbsph run`` for ParaView).
+    """
     import pyvista
 
     folder = Path(run_dir)
-    names = [obstacle.get("name") for obstacle in run_record(folder, missing_ok=True).get("scene", {}).get("obstacles", [])]
-    paths = [folder / f"{name}.vtp" for name in names if name] or sorted(folder.glob("*.vtp"))
+    record = run_record(folder, missing_ok=True)
+    names = [obstacle.get("name") for obstacle in record.get("scene", {}).get("obstacles", [])]
+    if "obstacle_files" in record:  # run.json lists the files turbsph run wrote
+        paths = [folder / name for name in record["obstacle_files"]]
+    else:
+        paths = [folder / f"{name}.vtp" for name in names if name] or [
+            p for p in sorted(folder.glob("*.vtp")) if p.name != record.get("domain_walls") and not p.stem.endswith("_domain")]
     return [pyvista.read(path) for path in paths if path.is_file()]
 
 

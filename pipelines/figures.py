@@ -724,3 +724,33 @@ def figure8(series_a: Series, series_b: Series, *, frames: Sequence[int] = PAPER
     column_labels = [f"{_frame_title(p.frame, p.time)}, view {i + 1}" for i, p in enumerate(rows[0])]
     return compose(rows, row_labels=list(labels), column_labels=column_labels, name="figure8",
                    title=f"Water surface from three camera angles, {_scene_name(series_a)}")
+
+
+# ---------------------------------------------------------------- run preview
+
+
+def preview_image(frame_file: str | os.PathLike, out: str | os.PathLike, *, domain=None, spacing: float | None = None,
+                  window_size: tuple[int, int] = (960, 600), cmap: str = DEFAULT_CMAP) -> Path:
+    """A PNG of one frame: particles coloured by speed, the domain box as a wireframe, seen from the front and above.
+
+    ``turbsph run --preview`` writes it for the last frame. ``domain`` is (lo, hi); without it the particles' bounds.
+    """
+    import pyvista
+    from matplotlib import image as mpimg
+
+    grid = pyvista.read(str(frame_file))
+    points = np.asarray(grid.points, dtype=np.float64)
+    speed = np.asarray(grid.point_data["speed"], dtype=np.float64) if "speed" in grid.point_data else None
+    box = (np.asarray(domain[0], np.float64), np.asarray(domain[1], np.float64)) if domain is not None else data_bounds([points])
+    aspect = window_size[0] / window_size[1]
+    view = view_orbit(box, azimuth=-30.0, elevation=25.0, aspect=aspect)
+    height = window_size[1]
+    size = point_size_for(view, spacing=spacing, height=height) if spacing else 4.0
+    clim = shared_range([speed]) if speed is not None and len(speed) else None
+    layers = [points_layer(points, scalars=speed, clim=clim, cmap=cmap, point_size=size)]
+    outline = pyvista.Box(bounds=(box[0][0], box[1][0], box[0][1], box[1][1], box[0][2], box[1][2])).extract_all_edges()
+    layers.append(Layer(outline, None, None, cmap, (0.3, 0.3, 0.3), "wireframe", line_width=1.5))
+    panel = render(layers, view=view, window_size=window_size)
+    target = Path(out)
+    mpimg.imsave(target, panel.image)
+    return target

@@ -333,8 +333,8 @@ def test_unstable_run_exits_3_and_keeps_the_good_frames(tmp_path):
     errors = error_lines(proc)
     assert len(errors) == 1 and proc.stderr.strip().splitlines()[-1] == errors[0], report
     assert "unstable" in errors[0], report
-    for line in proc.stderr.strip().splitlines():  # nothing but the header, progress, warnings and the error
-        assert line.startswith(("turbsph ", "frame ", "turbsph: warning: ", "turbsph: error: ")), report
+    for line in proc.stderr.strip().splitlines():  # nothing but the header, disk estimate, progress, warnings and the error
+        assert line.startswith(("turbsph ", "turbsph: frame 1 is ", "frame ", "turbsph: warning: ", "turbsph: error: ")), report
 
     entries = pvd_entries(out / "quick.pvd")
     kept = len(entries)
@@ -415,7 +415,8 @@ def test_interrupt_exits_130_and_keeps_the_frames(tmp_path):
     stderr = "".join(seen) + rest_err
     assert proc.returncode == 130, stderr[-3000:]
     assert "Traceback" not in stderr, stderr[-3000:]
-    assert stderr.strip().splitlines()[-1] == "turbsph: interrupted", stderr[-3000:]
+    last = stderr.strip().splitlines()[-1]
+    assert last.startswith("turbsph: stopped by SIGINT: frames 0..") and f"'turbsph run --resume {out}' continues it" in last, stderr[-3000:]
     entries = pvd_entries(out / "quick.pvd")
     assert len(entries) >= 2 and [f for _, f in entries] == [f"quick_{i:06d}.vtu" for i in range(len(entries))]
     assert all((out / f).is_file() for _, f in entries)

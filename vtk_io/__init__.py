@@ -1,4 +1,4 @@
-"""VTK output of turbsph: per-frame ``.vtu`` files, a ``.pvd`` index, obstacles, reading back.
+"""VTK output of turbsph: per-frame ``.vtu`` files, a ``.pvd`` index, obstacles and domain walls, reading back.
 
 This package never imports ``solver`` or Warp; it consumes any object shaped
 like ``solver.frame.Frame``.
@@ -7,6 +7,7 @@ like ``solver.frame.Frame``.
 from .frame_writer import FrameWriteError, FrameWriter, write_obstacles
 from .reader import Series, read_series
 from .series import SeriesEntry, read_pvd, write_pvd
+from .walls import domain_walls_file_stem, domain_walls_mesh, wall_faces
 
 __all__ = [
     "FrameWriteError",
@@ -15,6 +16,9 @@ __all__ = [
     "SeriesEntry",
     "read_pvd",
     "read_series",
+    "domain_walls_file_stem",
+    "domain_walls_mesh",
+    "wall_faces",
     "write_obstacles",
     "write_pvd",
 ]
