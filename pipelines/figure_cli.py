@@ -70,13 +70,16 @@ def add_figure_command(subparsers) -> None:
     listing = "\n".join(f"  {name:8s} {runs}: {what}" for name, (runs, what) in FIGURES.items())
     figure = subparsers.add_parser(
         "figure", help="make one of the paper's figures (or Table 1) from run folders",
-        description=f"Render a figure of the paper from run folders (headless).\n\n{listing}",
+        description=f"Render a figure of the paper from run folders (headless).\n\n{listing}\n\n"
+                    "Without --frames a figure shows the paper's frames; where a run ends before the paper's last one, "
+                    "they are scaled to the run's last frame\n(e.g. figure5 on the 150-frame dam break: frames 74, 99, 125, 150), "
+                    "and the frames used are printed on stderr.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     figure.add_argument("name", choices=list(FIGURES), help="which figure")
     figure.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders written by 'turbsph run'")
     figure.add_argument("--out", help="output file: .png or .pdf (table1: .md, with the .csv beside it); default NAME.png (table1.md) here")
-    figure.add_argument("--frames", type=frame_list, help="frame numbers to show instead of the paper's, e.g. 0,1,2,3 (use --frames=-1 for the last)")
+    figure.add_argument("--frames", type=frame_list, help="frame numbers to show instead of the paper's (scaled to the run's length), e.g. 0,1,2,3 (--frames=-1: the last)")
     figure.add_argument("--pdf", action="store_true", help="also write a PDF beside the PNG (for print)")
     figure.add_argument("--panel-size", type=panel_size, metavar="WxH", help="pixels per panel, e.g. 360x240")
     figure.add_argument("--cmap", help="matplotlib colour map for figure3/4/5 (default jet: blue low, red high, as the paper)")
@@ -155,17 +158,20 @@ def build_figure(args):
 
         if args.cmap not in matplotlib.colormaps:
             raise _cli_error(f"--cmap: unknown colour map {args.cmap!r} (e.g. jet, turbo, coolwarm)")
+    if len(args.runs) == 2 and _same_folder(*args.runs):
+        raise _cli_error(f"figure {name}: {args.runs[0]} and {args.runs[1]} are the same run folder; "
+                         f"pass the conventional run first and the method's run second")
     records = [analysis.run_record(run, missing_ok=True) for run in args.runs]  # none yet while a run is in progress
     series = [analysis.read_run(run) for run in args.runs]
     domain = next((box for box in map(analysis.domain_bounds, records) if box is not None), None)
-    options = {"frames": args.frames or figures.PAPER_FRAMES[name]}
+    labels = [analysis.run_label(record, default=Path(run).name) for record, run in zip(records, args.runs)]
+    if name == "figure5" and not analysis.vorticity_scales(series[0]):
+        raise _cli_error(f"{args.runs[0]}: the run has no vorticity fields ({labels[0]}); figure5 needs a run of the method")
+    options = {"frames": args.frames or _default_frames(name, series)}
     if args.panel_size:
         options["panel_size"] = args.panel_size
     colour = {"cmap": args.cmap} if args.cmap else {}
-    labels = [analysis.run_label(record, default=Path(run).name) for record, run in zip(records, args.runs)]
     if name == "figure5":
-        if not analysis.vorticity_scales(series[0]):
-            raise _cli_error(f"{args.runs[0]}: the run has no vorticity fields ({labels[0]}); figure5 needs a run of the method")
         return figures.figure5(series[0], bounds=domain, **options, **colour)
     if name == "figure4":
         return figures.figure4(series[0], analysis.read_run(args.runs[0], kernels=True), bounds=domain, **options, **colour)
@@ -176,6 +182,26 @@ def build_figure(args):
         return figures.figure7(*series, labels=labels, domain=domain, obstacles=obstacles, **options)
     emitters = next((r["scene"].get("emitters", []) for r in records if r.get("scene")), [])
     return figures.figure8(*series, labels=labels, domain=domain, obstacles=obstacles, emitters=emitters, **options)
+
+
+def _same_folder(a: str, b: str) -> bool:
+    try:
+        return Path(a).samefile(b)
+    except OSError:
+        return Path(a).resolve() == Path(b).resolve()
+
+
+def _default_frames(name: str, series: list) -> list[int]:
+    """The paper's frames for figure ``name``, scaled to the shortest run's last frame where they do not exist (said on stderr)."""
+    from . import analysis, figures
+
+    last = min(max(analysis.frame_numbers(s), default=0) for s in series)
+    frames, scaled = figures.default_frames(name, last)
+    if scaled:
+        paper = ", ".join(map(str, figures.PAPER_FRAMES[name]))
+        print(f"turbsph: {name}: the run's last frame is {last}; showing frames {', '.join(map(str, frames))} "
+              f"(the paper's {paper} scaled to it; --frames chooses others)", file=sys.stderr)
+    return frames
 
 
 def figure_output(args) -> Path:

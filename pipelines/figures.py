@@ -496,6 +496,20 @@ def shared_range(values: Sequence[np.ndarray], *, percentile: float = 99.5) -> t
     return 0.0, top
 
 
+def default_frames(name: str, last_frame: int) -> tuple[list[int], bool]:
+    """The frames figure ``name`` shows without ``--frames``: the paper's, or, where the run ends before the
+    paper's last one, the paper's scaled so that its last frame is the run's (``scaled`` True).
+
+    >>> default_frames("figure5", 150)
+    ([74, 99, 125, 150], True)
+    """
+    paper = [int(f) for f in PAPER_FRAMES[name]]
+    if last_frame >= max(paper):
+        return paper, False
+    scale = max(int(last_frame), 0) / max(paper)
+    return sorted({int(round(f * scale)) for f in paper}), True
+
+
 def _scene_name(series: Series) -> str:
     return series.source.stem if series.source is not None else "series"
 

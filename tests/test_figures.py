@@ -407,7 +407,10 @@ def test_cli_errors_are_one_line_bad_input(runs, tmp_path):
 
     cases = [
         (["figure", "figure5", str(runs["conventional"]), "--frames", "1"], "no vorticity fields"),
-        (["figure", "figure5", str(runs["method"])], "no frame 87"),
+        (["figure", "figure5", str(runs["method"]), "--frames", "87"], "no frame 87"),
+        # the same folder twice (labelled "our method" twice before): refused; broken on purpose (check removed), failed
+        (["figure", "figure7", str(runs["method"]), str(runs["method"]), "--frames", "1"], "same run folder"),
+        (["figure", "figure7", str(runs["method"]), str(runs["method"]) + "/.", "--frames", "1"], "same run folder"),
         (["figure", "figure3", str(runs["method"]), "--frames", "1"], "takes 2 run folder"),
         (["figure", "figure4", str(runs["conventional"]), "--frames", "1"], "kernel_output"),
         (["figure", "figure7", str(runs["conventional"]), str(tmp_path / "nothing"), "--frames", "1"], "no such run folder"),
@@ -423,6 +426,26 @@ def test_cli_errors_are_one_line_bad_input(runs, tmp_path):
         with pytest.raises(CliError):
             parse(argv)
     assert not list(tmp_path.iterdir()), "a failed command wrote something"
+
+
+def test_default_frames_are_the_papers_scaled_to_the_run(runs, capsys):
+    """Without --frames: the paper's frames where the run has them, else scaled to the run's last frame (said on stderr).
+
+    Broken on purpose (``_default_frames`` returning the paper's frames unscaled): figure5 failed with "no frame 87".
+    """
+    from pipelines.figure_cli import _default_frames
+    from pipelines.figures import default_frames
+
+    assert default_frames("figure5", 150) == ([74, 99, 125, 150], True)
+    assert default_frames("figure5", 200) == ([87, 117, 147, 177], False)
+    assert default_frames("figure7", 150) == ([50, 100, 150], False)
+    assert default_frames("figure3", 150) == ([110, 150], True)
+    args = parse(["figure", "figure5", str(runs["method"])])
+    from pipelines import analysis
+
+    frames = _default_frames("figure5", [analysis.read_run(runs["method"])])
+    assert frames == list(range(1, FRAMES + 1)) and max(frames) == FRAMES, frames
+    assert "scaled" in capsys.readouterr().err and args.frames is None
 
 
 def _cli_has_figure_verbs() -> bool:
