@@ -14,6 +14,8 @@
 #   poisson       `turbsph bench poisson --device cuda` over 24k..1.5M (the instant-kernel sampler's O(N) check)
 #   long          `turbsph bench long-run`: 100,000 steps of the dam break (method, conventional) and the stream, LONG_WALL s each
 #   phases        where a frame's time goes beyond its steps (lab/frame_phases.py)
+#   scenes        the gallery's GPU runs: `turbsph run` of the stream and the dam break, conventional and method, on cuda
+#                 (needs VTK importable); their records and the figure frames packed into $OUT; Table 1 from their timings
 #   old-vs-new    `turbsph bench speed` of an older tree (OLD_TREE, default lab/trees/old, made by `lab/gpu.sh prepare-old REF`
 #                 on a machine with git) and of this tree, same card, same call; SIZES default 24k,1M
 #   prepare-old   (not on the GPU) REF: the code of REF (`git archive`: solver, pipelines, vtk_io, sample_scenes) into
@@ -41,8 +43,8 @@ if [ "$MODE" = prepare-old ]; then
 fi
 
 case "$MODE" in
-  cuda-tests|speed|table1|largest|accuracy-gpu|poisson|long|phases|old-vs-new) ;;
-  *) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//' >&2; note "unknown mode '${MODE}'"; exit 2 ;;
+  cuda-tests|speed|table1|largest|accuracy-gpu|poisson|long|phases|scenes|old-vs-new) ;;
+  *) sed -n '2,25p' "$0" | sed 's/^# \{0,1\}//' >&2; note "unknown mode '${MODE}'"; exit 2 ;;
 esac
 
 export PYTHONPATH=$ROOT${PYTHONPATH:+:$PYTHONPATH}
@@ -103,6 +105,29 @@ long)
   for job in $(jobs -p); do wait "$job"; keep; done ;;
 phases)
   timeout 300 python lab/frame_phases.py --sizes "${SIZES:-24k,1M}" --frames 10 --json "$OUT/frame_phases.json"; keep ;;
+scenes)
+  python -c "import vtkmodules.vtkIOXML" 2>/dev/null || { note "scenes writes VTK frames: make vtk importable first (lab/README.md)"; exit 2; }
+  R=${TMPDIR:-/tmp}/turbsph_runs; mkdir -p "$R"
+  run() {  # run NAME LIMIT_S ARGS...: `turbsph run` on cuda into $R/NAME
+    local name=$1 lim=$2; shift 2
+    timeout "$lim" python -m pipelines.cli run "$@" --device cuda --out "$R/$name" --overwrite --quiet --checkpoint-every 0 > "$R/$name.log" 2>&1; keep
+    echo "$name: $(tail -c 300 "$R/$name.log" | tr "\n" " ")"
+  }
+  pick() {  # pick NAME FRAMES...: the run's records and the named frames, relative to $R
+    local name=$1; shift
+    (cd "$R" && ls "$name"/*.json "$name"/*.csv "$name"/*.vtp "$name"/*.pvd 2>/dev/null
+     for f in "$@"; do ls "$name"/*_$(printf %06d "$f").vtu 2>/dev/null; done)
+  }
+  run stream_method 200 sample_scenes/stream.toml --set turbulence.kernel_output=true
+  run stream_conventional 150 sample_scenes/stream.toml --conventional
+  run dam_break_method 150 sample_scenes/dam_break.toml
+  run dam_break_conventional 120 sample_scenes/dam_break.toml --conventional
+  (cd "$R" && pick stream_method 50 77 87 100 103 117 147 150 177 | tar -cf - -T - | split -b 15M - "$OUT/stream_method.tar.")
+  (cd "$R" && pick stream_conventional 50 100 150 | tar -cf "$OUT/stream_conventional.tar" -T -)
+  (cd "$R" && { pick dam_break_method 50 100 150; pick dam_break_conventional 50 100 150; } | tar -cf "$OUT/dam_break.tar" -T -)
+  python -m pipelines.cli figure table1 "$R/dam_break_conventional" "$R/dam_break_method" "$R/stream_conventional" "$R/stream_method" \
+    --out "$OUT/table1.md"; keep
+  cat "$OUT/table1.md" ;;
 old-vs-new)
   OLD=${OLD_TREE:-$ROOT/lab/trees/old}
   [ -d "$OLD/pipelines" ] || { note "no older tree at $OLD: run 'lab/gpu.sh prepare-old REF' where git is, and carry lab/trees"; exit 2; }

@@ -1,6 +1,6 @@
 """The accuracy benchmark (pipelines/bench/accuracy.py) and the Poiseuille case against its analytic solution.
 
-The full sweeps are run by hand (docs/benchmarks/accuracy/README.md); here a ``--quick`` run of two cheap
+The full sweeps are run by hand (docs/benchmarks/cpu/accuracy/README.md); here a ``--quick`` run of two cheap
 cases must write valid JSON, a Markdown table and non-blank plots, and the Poiseuille start-up must match
 the series solution within a stated tolerance. Together about 15 s on one CPU core.
 """
