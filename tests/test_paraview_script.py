@@ -68,7 +68,7 @@ def test_the_script_ships_in_the_package():
             imported |= {alias.name.split(".")[0] for alias in node.names}
         elif isinstance(node, ast.ImportFrom):
             imported.add((node.module or "").split(".")[0])
-    allowed = {"argparse", "json", "math", "os", "sys", "paraview", "vtkmodules", "numpy"}  # ParaView's Python has these
+    allowed = {"argparse", "json", "math", "os", "sys", "xml", "paraview", "vtkmodules", "numpy"}  # ParaView's Python has these
     assert imported <= allowed, f"the script must run in ParaView's Python alone: {imported - allowed}"
 
 
@@ -80,7 +80,7 @@ def test_pvbatch_screenshot_and_state(run, tmp_path, xvfb):
 
     png, state = tmp_path / "below.png", tmp_path / "below.pvsm"
     proc = subprocess.run([PVBATCH, str(script_path()), str(run / "quick.pvd"), "--screenshot", str(png), "--state", str(state),
-                           "--field", FIELD, "--size", "640x400"],
+                           "--field", FIELD, "--size", "640x400", "--view", "below"],
                           capture_output=True, text=True, timeout=240, env=paraview_env(xvfb), cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     assert f"screenshot {png}" in proc.stdout and f"state {state}" in proc.stdout
@@ -94,14 +94,16 @@ def test_pvbatch_screenshot_and_state(run, tmp_path, xvfb):
     assert ((r > 120) & (r > 1.6 * g) & (r > 1.6 * b)).sum() > 20, "no red (high vorticity) particles"
     assert ((b > 100) & (b > 1.3 * r)).sum() > 200, "no blue (low vorticity) particles"
 
-    # the state file: the series by absolute path, coloured by the field over 0 .. its 99.5th percentile over all
+    # the state file: the series by path relative to the state file, coloured by the field over 0 .. its 99.5th percentile over all
     # frames (the maximum where ParaView's Python has no numpy), camera from below
     series = read_series(run / "quick.pvd")
     values = np.concatenate([series.arrays(i)[FIELD] for i in range(len(series))]).astype(np.float64)
     tops = (float(np.percentile(values, 99.5)), float(values.max()))
     root = ElementTree.parse(state).getroot()
     files = [e.get("value") for p in root.iter("Property") if p.get("name") == "FileName" for e in p.iter("Element")]
-    assert str(run / "quick.pvd") in files and str(run / "quick_kernels.pvd") in files, files
+    assert not [f for f in files if Path(f).is_absolute()], files
+    resolved = {(state.parent / f).resolve() for f in files}
+    assert {run / "quick.pvd", run / "quick_kernels.pvd", run / "quick_domain.vtp"} <= resolved, files
     colour_arrays = [e.get("value") for p in root.iter("Property") if p.get("name") == "ColorArrayName" for e in p.iter("Element")]
     assert FIELD in colour_arrays
     luts = [p for p in root.iter("Proxy") if p.get("group") == "lookup_tables"]
@@ -131,8 +133,13 @@ def test_the_state_file_opens_in_paraview(run, tmp_path, xvfb):
         "from paraview import simple\n"
         "simple.LoadState(sys.argv[1])\n"
         "sources = simple.GetSources().values()\n"
-        "names = sorted(source.FileName.split('/')[-1] for source in sources)\n"
-        "reader = [source for source in sources if source.FileName.endswith('/quick.pvd')][0]\n"
+        "def file_of(source):\n"
+        "    if 'FileName' not in source.ListProperties():\n"
+        "        return ''\n"
+        "    value = source.GetPropertyValue('FileName')\n"
+        "    return str(value if isinstance(value, str) else (value[0] if len(value) else ''))\n"
+        "names = sorted(file_of(source).split('/')[-1] for source in sources if file_of(source))\n"
+        "reader = [source for source in sources if file_of(source).endswith('/quick.pvd')][0]\n"
         "reader.UpdatePipeline(reader.TimestepValues[-1])\n"
         "print('SOURCES', ','.join(names))\n"
         "print('POINTS', reader.GetDataInformation().GetNumberOfPoints())\n"
@@ -141,7 +148,7 @@ def test_the_state_file_opens_in_paraview(run, tmp_path, xvfb):
     proc = subprocess.run([PVPYTHON, str(check), str(state)], capture_output=True, text=True, timeout=240, env=paraview_env(xvfb), cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     lines = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if line.split(" ", 1)[0] in ("SOURCES", "POINTS", "COLOUR"))
-    assert lines["SOURCES"].split(",") == ["quick.pvd", "quick_kernels.pvd"], lines
+    assert lines["SOURCES"].split(",") == ["quick.pvd", "quick_domain.vtp", "quick_kernels.pvd"], lines
     assert int(lines["POINTS"]) == 3360 and lines["COLOUR"] == "speed"
 
 
@@ -150,3 +157,59 @@ def test_a_missing_field_is_a_one_line_error(run, tmp_path, xvfb):
     proc = subprocess.run([PVBATCH, str(script_path()), str(run), "--field", "nonexistent"], capture_output=True, text=True,
                           timeout=240, env=paraview_env(xvfb), cwd=tmp_path)
     assert proc.returncode != 0 and "has no point field 'nonexistent'" in proc.stdout + proc.stderr
+
+
+LOAD_MOVED = """
+import sys
+from paraview import simple
+simple.LoadState(sys.argv[1], **({"data_directory": sys.argv[2]} if len(sys.argv) > 2 else {}))
+def file_of(source):
+    if "FileName" not in source.ListProperties():
+        return ""
+    value = source.GetPropertyValue("FileName")
+    return str(value if isinstance(value, str) else (value[0] if len(value) else ""))
+sources = dict((key[0], source) for key, source in simple.GetSources().items())
+reader = [source for source in sources.values() if file_of(source).endswith("quick.pvd")][0]
+reader.UpdatePipeline(reader.TimestepValues[-1])
+print("POINTS", reader.GetDataInformation().GetNumberOfPoints())
+outline = sources["tank outline"]
+outline.UpdatePipeline()
+print("OUTLINE", outline.GetDataInformation().GetNumberOfCells())
+print("TIME", "time" in sources)
+view = simple.GetActiveView()
+print("CAMERA", *view.CameraPosition, *view.CameraFocalPoint, *view.CameraViewUp)
+"""
+
+
+@needs_paraview
+@pytest.mark.skipif(PVPYTHON is None, reason="pvpython is not on PATH")
+def test_a_moved_run_folder_still_opens_its_state(run, tmp_path, xvfb):
+    """The default view of a dam break is the front (+z side, y up) with the tank outline and a time annotation; the state
+    file saved inside the run folder keeps opening after the folder is moved (its data paths are relative): from the
+    folder itself (``cd DIR && paraview --state=...``) and from anywhere with ``data_directory``.
+
+    Broken on purpose (``relative_state_paths`` not called): the moved state read 0 points from the old absolute paths
+    (the original folder was deleted) and this test failed.
+    """
+    original = tmp_path / "original"
+    shutil.copytree(run, original)
+    proc = subprocess.run([PVBATCH, str(script_path()), str(original), "--state", str(original / "view.pvsm")],
+                          capture_output=True, text=True, timeout=240, env=paraview_env(xvfb), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "front view" in proc.stdout and "colour ranges: frame 3/3" in proc.stdout, proc.stdout
+    moved = tmp_path / "elsewhere" / "renamed"
+    moved.parent.mkdir()
+    shutil.move(str(original), moved)
+    script = tmp_path / "load_moved.py"
+    script.write_text(LOAD_MOVED)
+    for cwd, extra in ((moved, []), (tmp_path, [str(moved)])):
+        proc = subprocess.run([PVPYTHON, str(script), str(moved / "view.pvsm"), *extra], capture_output=True, text=True,
+                              timeout=240, env=paraview_env(xvfb), cwd=cwd)
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+        lines = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if line.split(" ", 1)[0] in ("POINTS", "OUTLINE", "TIME", "CAMERA"))
+        assert int(lines["POINTS"]) == 3360, (cwd, proc.stdout[-2000:])
+        # the edges of the 6 wall faces of the closed quick tank, 4 each (the faces share no points)
+        assert int(lines["OUTLINE"]) == 24 and lines["TIME"] == "True", lines
+        camera = [float(v) for v in lines["CAMERA"].split()]
+        position, focal, up = camera[0:3], camera[3:6], camera[6:9]
+        assert position[2] > focal[2] and abs(position[0] - focal[0]) < 1e-6 and np.allclose(up, [0, 1, 0]), camera

@@ -1,8 +1,8 @@
 """Open a turbsph series in ParaView with the project's fields set up; save a screenshot and/or a state file.
 
     pvbatch open_series.py SERIES.pvd [--screenshot OUT.png] [--state OUT.pvsm]
-            [--field vorticity_normal_magnitude] [--frame N] [--view below|front|orbit]
-            [--size 1200x800] [--obstacles show|hide]
+            [--field auto|speed|vorticity_normal_magnitude|...] [--frame N] [--view auto|below|front|orbit]
+            [--size 1200x800] [--obstacles show|hide|auto] [--walls show|hide]
 
 SERIES may also be a run folder. Find this script with
 ``python -c "import pipelines.paraview, os; print(os.path.dirname(pipelines.paraview.__file__))"``.
@@ -17,8 +17,18 @@ What is set up:
   percentile of the field over all frames (as the turbsph figures), so frames compare; vorticity maps
   are titled per scale (omega_L etc.);
 - the instant-kernel series ``<name>_kernels.pvd`` (hidden) and obstacle surfaces ``*.vtp`` beside it;
-- the Figure-5 camera (``--view below``: under the floor looking up, +x to the right, obstacles hidden),
-  a front view or an orbit view.
+- the domain walls ``<name>_domain.vtp`` (written by ``turbsph run``) as the tank's outline (its edges, no diagonals)
+  and the simulated time as an annotation (``t = 1.23 s``);
+- a camera that suits the scene (``--view auto``, the default: from the front, the +z side, for a scene without
+  emitters such as the dam break or a thin slab periodic in z; an orbit view for scenes with emitters such as the
+  stream), the Figure-5 camera (``--view below``: under the floor looking up, +x to the right, obstacles hidden),
+  a front view or an orbit view;
+- progress on stdout while the frames are read (the colour ranges read every frame).
+
+The state file's data paths are written relative to the state file's folder, so a run folder with its state
+file inside can be moved or copied: open it with ``cd RUN_DIR && paraview --state=view.pvsm``, in pvpython with
+``simple.LoadState(path, data_directory=RUN_DIR)``, or in the GUI with File > Load State and "Search files under
+specified directory" (the state file's folder). ParaView 5.11 resolves a relative path against the current folder.
 
 This file is a ParaView script, not a module of turbsph: it imports only ParaView and the standard library.
 """
@@ -45,11 +55,13 @@ def parse_arguments(argv):
     parser.add_argument("series", help="a .pvd written by turbsph run, or its run folder")
     parser.add_argument("--screenshot", help="write a PNG of the view")
     parser.add_argument("--state", help="write a ParaView state file (.pvsm) to open in the GUI")
-    parser.add_argument("--field", default="vorticity_normal_magnitude", help="point field to colour by (default vorticity_normal_magnitude)")
+    parser.add_argument("--field", default="auto", help="point field to colour by (auto: vorticity_normal_magnitude where the run has it, else speed)")
     parser.add_argument("--frame", type=int, default=-1, help="frame position to show (negative: from the end; default the last)")
-    parser.add_argument("--view", choices=("below", "front", "orbit"), default="below", help="camera (below: the paper's Figure 5)")
+    parser.add_argument("--view", choices=("auto", "below", "front", "orbit"), default="auto",
+                        help="camera (auto: one that suits the scene, see above; below: the paper's Figure 5)")
     parser.add_argument("--size", default="1200x800", help="screenshot size WIDTHxHEIGHT in pixels")
     parser.add_argument("--obstacles", choices=("show", "hide", "auto"), default="auto", help="obstacle surfaces (auto: hidden from below)")
+    parser.add_argument("--walls", choices=("show", "hide"), default="show", help="the tank's outline (the domain walls)")
     return parser.parse_args(argv)
 
 
@@ -72,24 +84,77 @@ def series_file(path):
     return os.path.abspath(path)
 
 
-def obstacle_files(pvd):
+def run_record(pvd):
+    """The run.json beside a series ({} where there is none or it cannot be read)."""
+    path = os.path.join(os.path.dirname(pvd), "run.json")
+    try:
+        with open(path) as handle:
+            record = json.load(handle)
+    except (OSError, ValueError):
+        return {}
+    return record if isinstance(record, dict) else {}
+
+
+def obstacle_files(pvd, record):
+    """The obstacle surfaces beside the series (run.json's list; else every .vtp but the domain walls)."""
     folder = os.path.dirname(pvd)
-    record = os.path.join(folder, "run.json")
-    names = []
-    if os.path.isfile(record):
-        with open(record) as handle:
-            names = [o.get("name") for o in json.load(handle).get("scene", {}).get("obstacles", []) if o.get("name")]
-    files = [os.path.join(folder, "%s.vtp" % name) for name in names]
-    if not names:
-        files = [os.path.join(folder, f) for f in sorted(os.listdir(folder)) if f.endswith(".vtp")]
+    if "obstacle_files" in record:
+        files = [os.path.join(folder, name) for name in record["obstacle_files"]]
+    else:
+        names = [o.get("name") for o in record.get("scene", {}).get("obstacles", []) if o.get("name")]
+        files = [os.path.join(folder, "%s.vtp" % name) for name in names]
+        if not names:
+            files = [os.path.join(folder, f) for f in sorted(os.listdir(folder)) if f.endswith(".vtp") and not f.endswith("_domain.vtp")]
     return [f for f in files if os.path.isfile(f)]
 
 
-def field_range_over_time(simple, source, field, percentile=99.5):
-    """(lo, hi) of a point field over every time step: lo the minimum, hi the ``percentile`` of all values.
+def walls_file(pvd, record):
+    """The domain walls ``<name>_domain.vtp`` beside the series, or None."""
+    name = record.get("domain_walls") or "%s_domain.vtp" % os.path.splitext(os.path.basename(pvd))[0]
+    path = os.path.join(os.path.dirname(pvd), name)
+    return path if os.path.isfile(path) else None
+
+
+def suited_view(record):
+    """``--view auto``: the orbit view for a scene with emitters (the stream), else the front (the dam break, slabs)."""
+    scene = record.get("scene", {})
+    return "orbit" if scene.get("emitters") else "front"
+
+
+def progress(message):
+    print("open_series.py: %s" % message)
+    sys.stdout.flush()
+
+
+def relative_state_paths(state_path):
+    """Rewrite the data file paths of a saved .pvsm relative to its folder (ParaView 5.11's SaveState writes them absolute).
+
+    Returns the number of paths rewritten. The file is replaced atomically.
+    """
+    import xml.etree.ElementTree as ElementTree
+
+    folder = os.path.dirname(os.path.abspath(state_path))
+    tree = ElementTree.parse(state_path)
+    changed = 0
+    for prop in tree.getroot().iter("Property"):
+        if prop.get("name") not in ("FileName", "FileNames", "FileNameInfo"):
+            continue
+        for element in prop.iter("Element"):
+            value = element.get("value") or ""
+            if os.path.isabs(value) and os.path.exists(value):
+                element.set("value", os.path.relpath(value, folder))
+                changed += 1
+    tmp = state_path + ".tmp"
+    tree.write(tmp, encoding="utf-8", xml_declaration=True)
+    os.replace(tmp, state_path)
+    return changed
+
+
+def field_ranges_over_time(source, fields, percentile=99.5):
+    """{field: (lo, hi)} over every time step, each frame read once: lo the minimum, hi the ``percentile`` of all values.
 
     The percentile (as the turbsph figures use) keeps one outlier from darkening every frame; without
-    numpy in ParaView's Python it is the maximum.
+    numpy in ParaView's Python it is the maximum. Prints progress every tenth of the frames.
     """
     from paraview import servermanager
 
@@ -98,25 +163,35 @@ def field_range_over_time(simple, source, field, percentile=99.5):
         from vtkmodules.util.numpy_support import vtk_to_numpy
     except ImportError:
         numpy = None
-    lo, hi, values = None, None, []
-    for t in source.TimestepValues or [0.0]:
+    lo, hi, values = {}, {}, {field: [] for field in fields}
+    times = list(source.TimestepValues or [0.0])
+    every = max(1, len(times) // 10)
+    for position, t in enumerate(times):
+        if position % every == 0 or position == len(times) - 1:
+            progress("colour ranges: frame %d/%d" % (position + 1, len(times)))
         source.UpdatePipeline(t)
-        array = source.PointData[field]
-        if array is None:
-            continue
-        a, b = array.GetRange()
-        lo = a if lo is None else min(lo, a)
-        hi = b if hi is None else max(hi, b)
+        data = None
         if numpy is not None:
             data = servermanager.Fetch(source)
             if data.IsA("vtkMultiBlockDataSet"):
                 data = data.GetBlock(0)
-            values.append(vtk_to_numpy(data.GetPointData().GetArray(field)).reshape(-1))
-    if lo is None:
-        return 0.0, 1.0
-    if values:
-        hi = float(numpy.percentile(numpy.concatenate(values), percentile))
-    return lo, hi if hi > lo else lo + 1.0
+        for field in fields:
+            array = source.PointData[field]
+            if array is None:
+                continue
+            a, b = array.GetRange()
+            lo[field] = min(lo.get(field, a), a)
+            hi[field] = max(hi.get(field, b), b)
+            if data is not None:
+                values[field].append(vtk_to_numpy(data.GetPointData().GetArray(field)).reshape(-1))
+    ranges = {}
+    for field in fields:
+        if field not in lo:
+            ranges[field] = (0.0, 1.0)
+            continue
+        top = float(numpy.percentile(numpy.concatenate(values[field]), percentile)) if values[field] else hi[field]
+        ranges[field] = (lo[field], top if top > lo[field] else lo[field] + 1.0)
+    return ranges
 
 
 def colour_map(simple, field, value_range):
@@ -169,9 +244,14 @@ def main(argv):
     pvd = series_file(args.series)
     name = os.path.splitext(os.path.basename(pvd))[0]
     width, height = (int(v) for v in args.size.lower().split("x"))
+    record = run_record(pvd)
+    view_mode = suited_view(record) if args.view == "auto" else args.view
 
     reader = simple.PVDReader(registrationName=name, FileName=pvd)
     times = list(reader.TimestepValues or [0.0])
+    progress("opened %s: %d frames, t = %g .. %g s; %s view" % (pvd, len(times), times[0], times[-1], view_mode))
+    if args.field == "auto":
+        args.field = "vorticity_normal_magnitude" if "vorticity_normal_magnitude" in reader.PointData.keys() else "speed"
     if args.field not in reader.PointData.keys():
         raise SystemExit("open_series.py: %s has no point field %r (it has %s)" % (pvd, args.field, ", ".join(sorted(reader.PointData.keys()))))
     time = times[args.frame]
@@ -189,7 +269,7 @@ def main(argv):
 
     # one colour map per field (vorticity scales, speed), range over all frames
     fields = [f for f in TITLES if f in reader.PointData.keys()]
-    ranges = {field: field_range_over_time(simple, reader, field) for field in fields}
+    ranges = field_ranges_over_time(reader, fields)
     for field in fields:
         colour_map(simple, field, ranges[field])
     reader.UpdatePipeline(time)
@@ -219,8 +299,27 @@ def main(argv):
         kernel_display.GaussianRadius = 0.5 * field_value(kernel_reader, "kernel_min_distance", 3.0 * spacing)
         simple.Hide(kernel_reader, view)
 
-    show_obstacles = args.obstacles == "show" or (args.obstacles == "auto" and args.view != "below")
-    for path in obstacle_files(pvd):
+    walls = walls_file(pvd, record)
+    if walls:  # the tank: the edges of its wall faces (no triangle diagonals), grey
+        wall_reader = simple.XMLPolyDataReader(registrationName=os.path.basename(walls), FileName=[walls])
+        outline = simple.FeatureEdges(registrationName="tank outline", Input=wall_reader)
+        outline.BoundaryEdges, outline.FeatureEdges, outline.NonManifoldEdges, outline.ManifoldEdges = 1, 1, 0, 0
+        outline_display = simple.Show(outline, view)
+        outline_display.ColorArrayName = ["POINTS", ""]  # a solid colour (the edges carry no field)
+        outline_display.DiffuseColor = outline_display.AmbientColor = [0.35, 0.35, 0.35]
+        outline_display.LineWidth = 2.0
+        if args.walls == "hide":
+            simple.Hide(outline, view)
+
+    annotation = simple.AnnotateTimeFilter(registrationName="time", Input=reader)
+    annotation.Format = "t = {time:.2f} s"
+    annotation_display = simple.Show(annotation, view)
+    annotation_display.WindowLocation = "Upper Left Corner"
+    annotation_display.FontSize = 20
+    annotation_display.Color = [0.1, 0.1, 0.1]
+
+    show_obstacles = args.obstacles == "show" or (args.obstacles == "auto" and view_mode != "below")
+    for path in obstacle_files(pvd, record):
         obstacle = simple.XMLPolyDataReader(registrationName=os.path.basename(path), FileName=[path])
         obstacle_display = simple.Show(obstacle, view)
         obstacle_display.DiffuseColor = obstacle_display.AmbientColor = [0.9, 0.9, 0.9]
@@ -232,7 +331,9 @@ def main(argv):
     info = reader.GetDataInformation()
     bounds = info.GetBounds() if info.GetNumberOfPoints() else (0, 1, 0, 1, 0, 1)
     simple.Render(view)  # the first Render of a view resets its camera: let it, then place ours
-    place_camera(view, bounds, args.view, width / float(height))
+    if walls and view_mode != "below":  # frame the whole tank, not only the water
+        bounds = wall_reader.GetDataInformation().GetBounds()
+    place_camera(view, bounds, view_mode, width / float(height))
     simple.Render(view)
 
     if args.screenshot:
@@ -240,7 +341,10 @@ def main(argv):
         print("open_series.py: screenshot %s" % os.path.abspath(args.screenshot))
     if args.state:
         simple.SaveState(args.state)
-        print("open_series.py: state %s" % os.path.abspath(args.state))
+        relative_state_paths(args.state)
+        folder = os.path.dirname(os.path.abspath(args.state))
+        print("open_series.py: state %s (data paths relative to its folder: cd %s && paraview --state=%s)"
+              % (os.path.abspath(args.state), folder, os.path.basename(args.state)))
     if not args.screenshot and not args.state:
         print("open_series.py: opened %s (%d frames); nothing to save (pass --screenshot or --state)" % (pvd, len(times)))
     return 0
