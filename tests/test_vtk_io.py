@@ -424,3 +424,37 @@ def test_write_obstacles(tmp_path):
         assert np.array_equal(connectivity, triangles)
     with pytest.raises(ValueError, match="outside"):
         write_obstacles(tmp_path, [("bad", box_points, [[0, 1, 8]])])
+
+
+# --------------------------------------------------------------------------- domain walls
+
+
+def test_domain_walls_leave_out_open_faces_and_periodic_axes(tmp_path):
+    """The box's wall faces: open faces and both faces of a periodic axis left out; every normal points into the box;
+    written with write_obstacles and read back by pyvista.
+
+    Broken on purpose (``wall_faces`` ignoring ``periodic``): 10 triangles instead of 6, this test failed.
+    """
+    import pyvista as pv
+
+    from vtk_io import domain_walls_file_stem, domain_walls_mesh, wall_faces, write_obstacles
+
+    assert wall_faces() == ["x-", "x+", "y-", "y+", "z-", "z+"]
+    faces = wall_faces(["y+"], ["z"])
+    assert faces == ["x-", "x+", "y-"]
+    lo, hi = (0.0, 0.0, 0.0), (1.6, 1.0, 0.6)
+    points, triangles = domain_walls_mesh(lo, hi, faces)
+    assert points.shape == (12, 3) and triangles.shape == (6, 3)
+    centre = np.add(lo, hi) / 2
+    for a, b, c in points[triangles].astype(np.float64):
+        assert np.dot(np.cross(b - a, c - a), centre - a) > 0, "a wall normal points out of the box"
+    _, all_triangles = domain_walls_mesh(lo, hi, wall_faces())
+    assert len(all_triangles) == 12
+    with pytest.raises(ValueError):
+        wall_faces(["w+"])
+    with pytest.raises(ValueError):
+        domain_walls_mesh(hi, lo, faces)
+    path, = write_obstacles(tmp_path, [(domain_walls_file_stem("dam_break"), points, triangles)])
+    assert path.name == "dam_break_domain.vtp"
+    mesh = pv.read(path)
+    assert mesh.n_cells == 6 and np.allclose(mesh.bounds, (0.0, 1.6, 0.0, 1.0, 0.0, 0.6))
