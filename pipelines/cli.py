@@ -1,21 +1,26 @@
 """The ``turbsph`` command line.
 
-    turbsph run SCENE [--out DIR] [--device cpu|cuda] [--frames N] [--set key.path=value ...] [--overwrite] [--quiet] [--checkpoint-every N]
-                      [--step-loop auto|graph|host]
-    turbsph run --resume RUN_DIR [--device cpu|cuda] [--quiet] [--checkpoint-every N]
+    turbsph run SCENE [--out DIR] [--device cpu|cuda] [--frames N] [--set key.path=value ...] [--conventional]
+                      [--overwrite] [--preview] [--quiet] [--checkpoint-every N] [--step-loop auto|graph|host]
+    turbsph run --resume RUN_DIR [--frames N] [--device cpu|cuda] [--quiet] [--checkpoint-every N]
+    turbsph figure ... | analyze ... | bench ...   (pipelines.figure_cli, pipelines.bench)
     turbsph --version
 
-A run writes ``RUN_DIR/checkpoint.npz`` every ``--checkpoint-every`` frames (and
-after its last frame); ``--resume`` continues a stopped or killed run from it
-with the scene stored there and rewrites the frames after it (same frames as an
-uninterrupted run: bit-identical on the CPU).
+The subcommands are one table, :data:`COMMANDS` (name -> register, run). A run
+writes ``RUN_DIR/checkpoint.npz`` every ``--checkpoint-every`` frames (and after
+its last frame); ``--resume`` continues a stopped or killed run from it with the
+scene stored there and rewrites the frames after it (same frames as an
+uninterrupted run: bit-identical on the CPU); ``--resume --frames N`` extends it.
+``run.json`` is written when the run starts, after every frame and at the end.
+SIGINT and SIGTERM let the frame in progress finish (a second one stops at once).
 
-Exit codes: 0 success; 1 internal error (a bug: the one-line message names the
-exception; set TURBSPH_DEBUG=1 for the traceback); 2 bad input (scene, options,
-mesh files, output folder, device); 3 the simulation went unstable (every good
-frame is kept); 4 output could not be written (disk full, permissions; earlier
-frames are kept); 130 interrupted. Errors are one line on stderr, never a
-traceback; warnings are one line each (``turbsph: warning: ...``).
+Exit codes (:mod:`pipelines.errors`): 0 success; 1 internal error (a bug: the
+one-line message names the exception; set TURBSPH_DEBUG=1 for the traceback); 2
+bad input (scene, options, mesh files, output folder, device); 3 the simulation
+went unstable (every good frame is kept); 4 output could not be written (disk
+full, permissions; earlier frames are kept); 130 stopped by SIGINT; 143 stopped
+by SIGTERM. Errors are one line on stderr, never a traceback; warnings are one
+line each (``turbsph: warning: ...``).
 """
 
 from __future__ import annotations
