@@ -54,6 +54,7 @@ from .common import (
     exit_status,
     fluid_energies,
     hardware,
+    init_warp,
     log,
     parse_choices,
     parse_floats,
@@ -335,13 +336,14 @@ def confinement_sweep(epsilons: Sequence[float], *, scene_path=None, frames: int
 
 
 def _trial_task(task):
+    init_warp()  # a --jobs worker process starts with Warp's default (chatty) settings
     overrides, kwargs = task
     return run_trial(overrides, **kwargs)
 
 
 def _sweep_task(task):
-    kwargs = task
-    return cfl_sweep(**kwargs)
+    init_warp()
+    return cfl_sweep(**task)
 
 
 def _map(tasks: list, jobs: int, fn=_trial_task) -> list:
