@@ -139,3 +139,11 @@ def test_bench_runs_outside_the_repository_without_warp_noise(tmp_path):
     assert "| 3,000 |" in proc.stdout
     assert "Warp " not in proc.stderr and "Module " not in proc.stderr, proc.stderr[-2000:]
     assert_bad_input(run_cli("bench", "poisson", "--device", "cpu", "--scene", tmp_path / "nope.toml"), "scene file not found", "nope.toml")
+
+
+def test_a_bad_scene_override_is_bad_input():
+    """A ``--set`` the scene refuses is one line and exit 2 before anything runs, not a failed case or an internal error.
+    Broken on purpose: without ``check_scene`` in ``long_run.run`` this failed (exit 1, "internal error: SceneError")."""
+    assert_bad_input(run_cli("bench", "long-run", QUICK, "--device", "cpu", "--set", "solver.method=x"), "solver.method")
+    assert_bad_input(run_cli("bench", "speed", "--device", "cpu", "--sizes", "3k", "--set", "solver.cfl=5"), "solver.cfl")
+    assert_bad_input(run_cli("bench", "accuracy", "--device", "gpu"), "--device")

@@ -70,6 +70,16 @@ def scene_argument(text: str) -> str:
     raise bad_input(f"scene file not found: {text}")
 
 
+def check_scene(path, overrides: Sequence[str] = ()):
+    """The scene ``path`` with ``overrides`` loaded once up front: a bad file or ``--set`` is bad input (one line, exit 2)."""
+    from solver.scene import SceneError, load_scene
+
+    try:
+        return load_scene(path, list(overrides))
+    except SceneError as err:
+        raise bad_input(f"{path}: {err}") from None
+
+
 def parse_count(text: str) -> int:
     """'24k' -> 24000, '1M' -> 1000000, '250000' -> 250000."""
     t = text.strip().lower().replace("_", "")

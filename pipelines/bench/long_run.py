@@ -19,6 +19,7 @@ from .common import (
     EXIT_CASE_FAILED,
     EXIT_OK,
     bad_input,
+    check_scene,
     fluid_energies,
     hardware,
     log,
@@ -141,6 +142,7 @@ def run(args) -> int:
         raise bad_input("--steps must be at least 1")
     device = resolve_device(args.device)
     scene = scene_argument(args.scene)
+    check_scene(scene, args.overrides)
     extra = {"label": args.label, "hardware": hardware(device), "source": source_version()}
 
     def save(result: dict) -> None:

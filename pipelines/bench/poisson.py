@@ -17,6 +17,7 @@ import time
 
 from .common import (
     bad_input,
+    check_scene,
     exit_status,
     hardware,
     markdown_table,
@@ -72,6 +73,7 @@ def run(args) -> int:
     """``turbsph bench poisson``."""
     device = resolve_device(args.device)
     scene = scene_argument(args.scene)
+    check_scene(scene)
     sizes = parse_sizes(args.sizes)
     if args.repeats < 1:
         raise bad_input(f"--repeats {args.repeats}: must be >= 1")

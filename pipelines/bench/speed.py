@@ -33,6 +33,7 @@ from solver.scene import CONVENTIONAL_OVERRIDES as CONVENTIONAL
 from .common import (
     append_jsonl,
     bad_input,
+    check_scene,
     exit_status,
     hardware,
     log,
@@ -219,6 +220,7 @@ def run_sweep(args) -> int:
 
     device = resolve_device(args.device)
     scene = scene_argument(args.scene)
+    check_scene(scene, args.overrides)
     sizes = parse_sizes(args.sizes)
     variants = parse_choices("--variants", args.variants, ("conventional", "method"))
     loops = parse_choices("--loops", args.loops, tuple(LOOPS))
@@ -338,6 +340,7 @@ def run_frames_command(args) -> int:
 
     device = resolve_device(args.device)
     scene = scene_argument(args.scene)
+    check_scene(scene, args.overrides)
     variants = ["scene"] if args.variants == "scene" else parse_choices("--variants", args.variants, ("conventional", "method"))
     if args.frames < 1 or args.warmup < 0:
         raise bad_input("--frames must be >= 1 and --warmup >= 0")

@@ -51,6 +51,7 @@ from solver.scene import CONVENTIONAL_OVERRIDES
 
 from .common import (
     bad_input,
+    check_scene,
     exit_status,
     fluid_energies,
     hardware,
@@ -533,6 +534,7 @@ def run(args) -> int:
         return render(Path(args.render), args.markdown)
     device = resolve_device(args.device)
     scene_path = scene_argument(args.scene)
+    check_scene(scene_path, args.overrides)
     t0 = time.perf_counter()
     source = source_version()  # at the start: the code the trials run
     solvers = parse_choices("--solvers", args.solvers, ("wcsph", "pcisph"))
