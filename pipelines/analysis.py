@@ -77,7 +77,7 @@ def series_path(run_dir: str | os.PathLike, *, kernels: bool = False) -> Path:
         path = folder / f"{name}{KERNEL_SUFFIX if kernels else ''}.pvd"
         if path.is_file():
             return path
-    candidates = sorted(p for p in folder.glob("*.pvd") if p.stem.endswith(KERNEL_SUFFIX) == kernels)
+    candidates = sorted(p for p in folder.glob("*.pvd") if p.stem.endswith(KERNEL_SUFFIX) == kernels and not p.stem.endswith("_surface"))
     if len(candidates) == 1:
         return candidates[0]
     what = "instant-kernel series (*_kernels.pvd; run the scene with --set turbulence.kernel_output=true)" if kernels else "particle series (.pvd)"

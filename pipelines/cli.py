@@ -79,6 +79,8 @@ def add_run_command(sub) -> None:
     run.add_argument("--conventional", action="store_true",
                      help="the scene's conventional twin: no Hermite, no vorticity scales (" + ", ".join(CONVENTIONAL_OVERRIDES) + "); run folder runs/<name>_conventional")
     run.add_argument("--preview", action="store_true", help="write RUN_DIR/preview.png of the last frame when the run ends (headless, a few seconds)")
+    run.add_argument("--surface", action="store_true",
+                     help="when the run ends, a water surface mesh per frame: <name>_surface.pvd of .vtp frames (needs pysplashsurf; about 1 s per 24k-particle frame on a CPU)")
     run.add_argument("--checkpoint-every", type=int, default=10, metavar="N", help="write RUN_DIR/checkpoint.npz every N frames (default 10; 0: never)")
     run.add_argument("--step-loop", choices=["auto", "graph", "host"], default="auto",
                      help="auto (default: captured step graphs on CUDA, the host loop on the CPU), graph, or host")
@@ -424,6 +426,8 @@ def cmd_run(args) -> int:
 
 def _run(args, signals: StopSignals) -> int:
     every = args.checkpoint_every
+    if args.surface:
+        _check_surface_available()
     ck = None
     if args.resume is not None:
         ck, scene, scene_file, overrides = _resume_point(args)
@@ -590,7 +594,77 @@ def _run(args, signals: StopSignals) -> int:
         preview = _write_preview(out, scene, last_good) if args.preview else None
         if not args.quiet:
             _print_summary(out, scene, progress, totals, last_good, first, preview)
+        if args.surface:
+            record.surface_series = _write_surfaces(out, scene.name, scene.particles.spacing, scene.fluid.rest_density,
+                                                    scene.output.compressor, args.quiet)
+            record.write("done", code, last_good)
     return code
+
+
+def _check_surface_available() -> None:
+    from pipelines.surface import SurfaceError, check_available
+
+    try:
+        check_available()
+    except SurfaceError as err:
+        raise CliError(str(err)) from None
+
+
+def _write_surfaces(out: Path, series_name: str, spacing: float, rest_density: float, compressor: str, quiet: bool) -> str:
+    """The surface series of a run folder (frames that lack one); its file name. Failures: one line, exit 4."""
+    from pipelines.surface import SurfaceError, print_progress, write_surface_series
+
+    try:
+        pvd = write_surface_series(out, series_name, spacing=spacing, rest_density=rest_density, compressor=compressor,
+                                   progress=None if quiet else print_progress)
+    except SurfaceError as err:
+        raise CliError(str(err)) from None
+    except OSError as err:
+        raise CliError(f"cannot write the surface series in {out}: {err}", EXIT_OUTPUT) from None
+    if not quiet:
+        print(f"turbsph: surface series {pvd}", file=sys.stderr)
+    return pvd.name
+
+
+def add_surface_command(sub) -> None:
+    """Register ``surface``: the water surface of every frame of a finished run (pysplashsurf)."""
+    surface = sub.add_parser("surface", help="a water surface mesh per frame of a run (<name>_surface.pvd; needs pysplashsurf)",
+                             description="Reconstruct the water surface of every frame of a run folder with pysplashsurf "
+                                         "(frames that have one are kept unless --redo) and list them in <name>_surface.pvd.")
+    surface.add_argument("run_dir", metavar="RUN_DIR", help="a run folder written by 'turbsph run'")
+    surface.add_argument("--redo", action="store_true", help="reconstruct every frame again")
+    surface.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def cmd_surface(args) -> int:
+    """``turbsph surface RUN_DIR``: the surface series from the frames and run.json of a run folder."""
+    from pipelines.surface import SurfaceError, print_progress, write_surface_series
+
+    _check_surface_available()
+    folder = Path(args.run_dir)
+    if not folder.is_dir():
+        raise CliError(f"{folder}: no such run folder")
+    scene = _read_json(folder / "run.json").get("scene")
+    if not isinstance(scene, dict) or not scene.get("name"):
+        raise CliError(f"{folder}: no run.json with a scene (is this a folder written by 'turbsph run'?)")
+    try:
+        spacing = float(scene["particles"]["spacing"])
+        rest_density = float(scene.get("fluid", {}).get("rest_density", 1000.0))
+    except (KeyError, TypeError, ValueError):
+        raise CliError(f"{folder / 'run.json'}: the scene has no particles.spacing") from None
+    lock = _lock_run_folder(folder)  # not while a run writes frames into it
+    try:
+        pvd = write_surface_series(folder, scene["name"], spacing=spacing, rest_density=rest_density,
+                                   compressor=scene.get("output", {}).get("compressor", "lz4"), redo=args.redo,
+                                   progress=None if args.quiet else print_progress)
+    except SurfaceError as err:
+        raise CliError(str(err)) from None
+    except OSError as err:
+        raise CliError(f"cannot write the surface series in {folder}: {err}", EXIT_OUTPUT) from None
+    finally:
+        lock.close()
+    print(pvd)
+    return EXIT_OK
 
 
 def _stopped_line(signal_name: str, last_good: int, frames: int, out: Path, checkpoint_frame: Optional[int]) -> str:
@@ -835,6 +909,7 @@ class RunRecord:
         previous = _read_json(out / "run.json") if resumed_after is not None else {}
         self.domain_walls: Optional[str] = previous.get("domain_walls")  # written once, by the run that started
         self.obstacle_files: list = list(previous.get("obstacle_files", []))
+        self.surface_series: Optional[str] = previous.get("surface_series")
         self.checkpoint_frame: Optional[int] = resumed_after  # the frame the newest checkpoint follows
         self._scene_dict = None
 
@@ -862,6 +937,8 @@ class RunRecord:
             "exit_code": code,
         }
         record["obstacle_files"] = self.obstacle_files
+        if self.surface_series:
+            record["surface_series"] = self.surface_series
         if self.domain_walls:
             record["domain_walls"] = self.domain_walls
         if self.resumed_after is not None:
@@ -892,6 +969,7 @@ COMMANDS = {
     "bench": (lambda sub: add_bench_commands(sub, _Parser), _run_bench),
     "figure": (add_figure_command, run_figure_command),
     "analyze": (add_analyze_command, run_figure_command),
+    "surface": (add_surface_command, cmd_surface),
 }
 
 

@@ -43,7 +43,7 @@ def test_every_subcommand_comes_from_the_command_table():
 
     parser = cli.build_parser()
     verbs = next(a for a in parser._actions if a.dest == "command").choices
-    assert list(verbs) == list(cli.COMMANDS) == ["run", "bench", "figure", "analyze"]
+    assert list(verbs) == list(cli.COMMANDS) == ["run", "bench", "figure", "analyze", "surface"]
     with pytest.raises(cli.CliError) as caught:
         cli.COMMANDS["figure"][1](parser.parse_args(["figure", "figure5", str(REPO / "no_such_run")]))
     assert caught.value.code == cli.EXIT_BAD_INPUT and "no such run folder" in str(caught.value)

@@ -160,8 +160,8 @@ def read_series(path: str | os.PathLike) -> Series:
         if not candidates:
             raise FileNotFoundError(2, "No .pvd series file in folder", str(source))
         if len(candidates) > 1:
-            # a run folder: the particle series, not the instant-kernel series beside it
-            main = [c for c in candidates if not c.stem.endswith("_kernels")]
+            # a run folder: the particle series, not the instant-kernel or surface series beside it
+            main = [c for c in candidates if not c.stem.endswith(("_kernels", "_surface"))]
             if len(main) == 1:
                 candidates = main
         if len(candidates) > 1:

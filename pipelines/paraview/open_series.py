@@ -16,7 +16,8 @@ What is set up:
 - one colour map per field, blue (low) to red (high) ("Jet", as the figures), its range fixed to 0 .. the 99.5th
   percentile of the field over all frames (as the turbsph figures), so frames compare; vorticity maps
   are titled per scale (omega_L etc.);
-- the instant-kernel series ``<name>_kernels.pvd`` (hidden) and obstacle surfaces ``*.vtp`` beside it;
+- the instant-kernel series ``<name>_kernels.pvd`` (hidden), the water surface ``<name>_surface.pvd``
+  (``turbsph run --surface``; hidden unless ``--surface show``) and obstacle surfaces ``*.vtp`` beside it;
 - the domain walls ``<name>_domain.vtp`` (written by ``turbsph run``) as the tank's outline (its edges, no diagonals)
   and the simulated time as an annotation (``t = 1.23 s``);
 - a camera that suits the scene (``--view auto``, the default: from the front, the +z side, for a scene without
@@ -62,6 +63,7 @@ def parse_arguments(argv):
     parser.add_argument("--size", default="1200x800", help="screenshot size WIDTHxHEIGHT in pixels")
     parser.add_argument("--obstacles", choices=("show", "hide", "auto"), default="auto", help="obstacle surfaces (auto: hidden from below)")
     parser.add_argument("--walls", choices=("show", "hide"), default="show", help="the tank's outline (the domain walls)")
+    parser.add_argument("--surface", choices=("show", "hide"), default="hide", help="the water surface series <name>_surface.pvd, where the run has one")
     return parser.parse_args(argv)
 
 
@@ -75,7 +77,7 @@ def series_file(path):
             candidate = os.path.join(path, "%s.pvd" % name)
             if name and os.path.isfile(candidate):
                 return os.path.abspath(candidate)
-        candidates = sorted(f for f in os.listdir(path) if f.endswith(".pvd") and not f.endswith("_kernels.pvd"))
+        candidates = sorted(f for f in os.listdir(path) if f.endswith(".pvd") and not f.endswith(("_kernels.pvd", "_surface.pvd")))
         if len(candidates) != 1:
             raise SystemExit("open_series.py: %s: expected one particle series (.pvd), found %d" % (path, len(candidates)))
         return os.path.abspath(os.path.join(path, candidates[0]))
@@ -317,6 +319,16 @@ def main(argv):
     annotation_display.WindowLocation = "Upper Left Corner"
     annotation_display.FontSize = 20
     annotation_display.Color = [0.1, 0.1, 0.1]
+
+    surface = os.path.join(os.path.dirname(pvd), "%s_surface.pvd" % name)
+    if os.path.isfile(surface):  # turbsph run --surface: the water surface per frame, light blue, half transparent
+        surface_reader = simple.PVDReader(registrationName="%s_surface" % name, FileName=surface)
+        surface_display = simple.Show(surface_reader, view)
+        surface_display.ColorArrayName = ["POINTS", ""]
+        surface_display.DiffuseColor = [0.55, 0.75, 0.95]
+        surface_display.Opacity = 0.5
+        if args.surface == "hide":
+            simple.Hide(surface_reader, view)
 
     show_obstacles = args.obstacles == "show" or (args.obstacles == "auto" and view_mode != "below")
     for path in obstacle_files(pvd, record):
