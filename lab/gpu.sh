@@ -22,7 +22,8 @@
 #                 lab/trees/old, to carry into an old-vs-new call
 #
 # Environment: OUT, SIZES, LOOPS (graph,host), SCALE, FRAMES, LARGEST, ACCURACY_ARGS, LONG_WALL (500), OLD_TREE, BENCH_ARGS
-# (extra arguments for every `bench speed`). Exit status: that of the last benchmark that failed, else 0.
+# (extra arguments for every `bench speed`), DEVICE (default cuda; DEVICE=cpu with small SIZES checks a mode without a GPU).
+# Exit status: that of the last benchmark that failed, else 0.
 set -uo pipefail
 export PYTHONUNBUFFERED=1
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
@@ -44,20 +45,21 @@ fi
 
 case "$MODE" in
   cuda-tests|speed|table1|largest|accuracy-gpu|poisson|long|phases|scenes|old-vs-new) ;;
-  *) sed -n '2,25p' "$0" | sed 's/^# \{0,1\}//' >&2; note "unknown mode '${MODE}'"; exit 2 ;;
+  *) sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//' >&2; note "unknown mode '${MODE}'"; exit 2 ;;
 esac
 
 export PYTHONPATH=$ROOT${PYTHONPATH:+:$PYTHONPATH}
 python -c "import warp" 2>/dev/null || { note "Warp is not importable here: install warp-lang first (lab/README.md)"; exit 2; }
-nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader | tee "$OUT/gpu.txt"
-bench() { python -m pipelines.cli bench "$@"; }  # `turbsph bench`, from this tree
+DEVICE=${DEVICE:-cuda}
+{ nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader 2>/dev/null || echo "no nvidia-smi here"; } | tee "$OUT/gpu.txt"
+BENCH="python -m pipelines.cli bench"  # `turbsph bench`, from this tree (a command, so that timeout can run it)
 
 case "$MODE" in
 cuda-tests)
-  TURBSPH_TEST_DEVICE=cuda timeout 300 python -m pytest -q -p no:cacheprovider tests/test_kernels_neighbors.py tests/test_reductions.py \
+  TURBSPH_TEST_DEVICE=$DEVICE timeout 300 python -m pytest -q -p no:cacheprovider tests/test_kernels_neighbors.py tests/test_reductions.py \
     tests/test_graph.py tests/test_turbulence.py tests/test_reorder_snapshot.py 2>&1 | tee "$OUT/cuda_tests.log" | tail -3; keep ;;
 speed)
-  timeout 540 bench speed --device cuda --sizes "${SIZES:-24k,250k,1M,4M}" --loops "${LOOPS:-graph,host}" --profile --min-seconds 1 \
+  timeout 540 $BENCH speed --device "$DEVICE" --sizes "${SIZES:-24k,250k,1M,4M}" --loops "${LOOPS:-graph,host}" --profile --min-seconds 1 \
     ${BENCH_ARGS:-} --json "$OUT/speed.json" --markdown "$OUT/speed.md"; keep ;;
 table1)
   SCALE=${SCALE:-1}
@@ -69,38 +71,39 @@ from solver.scene import load_scene
 print(f"{load_scene(sample_scene(sys.argv[1] + '.toml')).particles.spacing * float(sys.argv[2]) ** (-1 / 3):.6g}")
 PY
 )
-    timeout 270 bench frames "sample_scenes/$scene.toml" --device cuda --variants conventional,method --frames "${FRAMES:-149}" --warmup 1 \
+    timeout 270 $BENCH frames "sample_scenes/$scene.toml" --device "$DEVICE" --variants conventional,method --frames "${FRAMES:-149}" --warmup 1 \
       --set "particles.spacing=$spacing" --label "${scene}_x$SCALE" --json "$OUT/table1.jsonl"; keep
   done ;;
 largest)
   if [ -z "${LARGEST:-}" ]; then
-    timeout 200 bench speed --device cuda --sizes 4M --variants method --loops host --min-seconds 0.5 --json "$OUT/speed_4M.json"; keep
-    LARGEST=$(python - "$OUT/speed_4M.json" <<'PY'
+    timeout 200 $BENCH speed --device "$DEVICE" --sizes "${SIZES:-4M}" --variants method --loops host --min-seconds 0.5 --json "$OUT/speed_4M.json"; keep
+    LARGEST=$(python - "$OUT/speed_4M.json" "$DEVICE" <<'PY'
 import json, sys
 from pipelines.bench.common import init_warp
 row = json.load(open(sys.argv[1]))["rows"][0]
-print(int(0.85 * init_warp().get_device("cuda").total_memory / row["bytes_per_particle"]))
+dev = init_warp().get_device(sys.argv[2])
+print(int(0.85 * (dev.total_memory if dev.is_cuda else 16e9) / row["bytes_per_particle"]))
 PY
 )
   fi
   note "largest probe: $LARGEST particles"
   ( while sleep 5; do nvidia-smi --query-gpu=memory.used --format=csv,noheader; done ) > "$OUT/largest_memory.txt" 2>&1 &
   probe=$!
-  timeout 400 bench speed --device cuda --sizes "$LARGEST" --variants method --loops host --min-seconds 0 --warmup-steps 1 --batch 2 \
+  timeout 400 $BENCH speed --device "$DEVICE" --sizes "$LARGEST" --variants method --loops host --min-seconds 0 --warmup-steps 1 --batch 2 \
     --json "$OUT/speed_largest.json"; keep
   kill "$probe" 2>/dev/null
   echo "peak memory used: $(sort -n "$OUT/largest_memory.txt" | tail -1)" ;;
 accuracy-gpu)
-  timeout 570 bench accuracy --device cuda ${ACCURACY_ARGS:---quick} --out "$OUT/accuracy"; keep ;;
+  timeout 570 $BENCH accuracy --device "$DEVICE" ${ACCURACY_ARGS:---quick} --out "$OUT/accuracy"; keep ;;
 poisson)
-  timeout 300 bench poisson --device cuda --sizes "${SIZES:-24k,96k,384k,1.5M}" --json "$OUT/poisson.json"; keep ;;
+  timeout 300 $BENCH poisson --device "$DEVICE" --sizes "${SIZES:-24k,96k,384k,1.5M}" --json "$OUT/poisson.json"; keep ;;
 long)
   wall=${LONG_WALL:-500}
   off=$(python -c "from solver.scene import CONVENTIONAL_OVERRIDES as c; print(' '.join('--set ' + o for o in c))")
-  bench long-run sample_scenes/dam_break.toml --device cuda --max-wall-seconds "$wall" --label method --json "$OUT/long_dam_break_method.json" &
-  bench long-run sample_scenes/stream.toml --device cuda --max-wall-seconds "$wall" --set emitters.0.stop=1000 --label method \
+  $BENCH long-run sample_scenes/dam_break.toml --device "$DEVICE" --max-wall-seconds "$wall" --label method --json "$OUT/long_dam_break_method.json" &
+  $BENCH long-run sample_scenes/stream.toml --device "$DEVICE" --max-wall-seconds "$wall" --set emitters.0.stop=1000 --label method \
     --json "$OUT/long_stream_method.json" &
-  bench long-run sample_scenes/dam_break.toml --device cuda --max-wall-seconds "$wall" $off --label conventional \
+  $BENCH long-run sample_scenes/dam_break.toml --device "$DEVICE" --max-wall-seconds "$wall" $off --label conventional \
     --json "$OUT/long_dam_break_conventional.json" &
   for job in $(jobs -p); do wait "$job"; keep; done ;;
 phases)
@@ -110,7 +113,7 @@ scenes)
   R=${TMPDIR:-/tmp}/turbsph_runs; mkdir -p "$R"
   run() {  # run NAME LIMIT_S ARGS...: `turbsph run` on cuda into $R/NAME
     local name=$1 lim=$2; shift 2
-    timeout "$lim" python -m pipelines.cli run "$@" --device cuda --out "$R/$name" --overwrite --quiet --checkpoint-every 0 > "$R/$name.log" 2>&1; keep
+    timeout "$lim" python -m pipelines.cli run "$@" --device "$DEVICE" --out "$R/$name" --overwrite --quiet --checkpoint-every 0 > "$R/$name.log" 2>&1; keep
     echo "$name: $(tail -c 300 "$R/$name.log" | tr "\n" " ")"
   }
   pick() {  # pick NAME FRAMES...: the run's records and the named frames, relative to $R
@@ -133,9 +136,9 @@ old-vs-new)
   [ -d "$OLD/pipelines" ] || { note "no older tree at $OLD: run 'lab/gpu.sh prepare-old REF' where git is, and carry lab/trees"; exit 2; }
   sizes=${SIZES:-24k,1M}
   # each tree compiles its own kernels; the older tree's bench may know fewer options: only common ones here
-  (cd "$OLD" && PYTHONPATH=$OLD timeout 270 python -m pipelines.cli bench speed --device cuda --sizes "$sizes" --loops host --profile \
+  (cd "$OLD" && PYTHONPATH=$OLD timeout 270 python -m pipelines.cli bench speed --device "$DEVICE" --sizes "$sizes" --loops host --profile \
     --min-seconds 0.8 --json "$OUT/speed_old.json" --markdown "$OUT/speed_old.md"); keep
-  timeout 270 bench speed --device cuda --sizes "$sizes" --loops host --profile --min-seconds 0.8 \
+  timeout 270 $BENCH speed --device "$DEVICE" --sizes "$sizes" --loops host --profile --min-seconds 0.8 \
     --json "$OUT/speed_new.json" --markdown "$OUT/speed_new.md"; keep
   echo "old: $(cat "$OLD/REVISION" 2>/dev/null || echo "$OLD"); new: this tree"
   python lab/compare_speed.py "$OUT/speed_old.json" "$OUT/speed_new.json" | tee "$OUT/old_vs_new.md"; keep ;;
