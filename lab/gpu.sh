@@ -107,7 +107,7 @@ long)
     --json "$OUT/long_dam_break_conventional.json" &
   for job in $(jobs -p); do wait "$job"; keep; done ;;
 phases)
-  timeout 300 python lab/frame_phases.py --sizes "${SIZES:-24k,1M}" --frames 10 --json "$OUT/frame_phases.json"; keep ;;
+  timeout 300 python lab/frame_phases.py --device "$DEVICE" --sizes "${SIZES:-24k,1M}" --frames "${FRAMES:-10}" --json "$OUT/frame_phases.json"; keep ;;
 scenes)
   python -c "import vtkmodules.vtkIOXML" 2>/dev/null || { note "scenes writes VTK frames: make vtk importable first (lab/README.md)"; exit 2; }
   R=${TMPDIR:-/tmp}/turbsph_runs; mkdir -p "$R"
