@@ -591,13 +591,14 @@ def _run(args, signals: StopSignals) -> int:
         return code
     record.write({EXIT_OK: "done", EXIT_UNSTABLE: "unstable"}.get(code, "failed"), code, last_good)
     if code == EXIT_OK:
+        progress.end_line()
         preview = _write_preview(out, scene, last_good) if args.preview else None
-        if not args.quiet:
-            _print_summary(out, scene, progress, totals, last_good, first, preview)
         if args.surface:
             record.surface_series = _write_surfaces(out, scene.name, scene.particles.spacing, scene.fluid.rest_density,
                                                     scene.output.compressor, args.quiet)
             record.write("done", code, last_good)
+        if not args.quiet:
+            _print_summary(out, scene, progress, totals, last_good, first, preview)
     return code
 
 

@@ -6,8 +6,10 @@ The reconstruction is splashsurf's (SPH colour field on a marching-cubes grid): 
 spacing, kernel smoothing length 2 radii (compact support 4 radii = the solver's support radius 2 d),
 marching-cubes cells of 0.75 radii, iso value 0.6. pysplashsurf is optional: ``pip install pysplashsurf``.
 
-Measured on this project's 2-core CPU machine on a 24,000-particle dam-break frame: 0.85 s per frame
-(40,000 vertices, 80,000 triangles); cells of 0.5 radii: 2.5 s (180,000 triangles); 1 radius: 0.4 s.
+Measured on this project's 2-core CPU machine on 24,000-particle dam-break frames: the still column (frame 2)
+0.85 s (40,000 vertices, 80,000 triangles, 1.4 MB), cells of 0.5 radii 2.5 s (180,000 triangles), 1 radius
+0.4 s; the surge against the far wall with spray (frame 40) 1.2 s (164,000 vertices, 327,000 triangles, 5.9 MB;
+the particle frame is 1.1 MB).
 """
 
 from __future__ import annotations
