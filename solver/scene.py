@@ -281,8 +281,10 @@ class LargeScaleSettings(ScaleSettings):
     kernel_spacing_factor: float = field(default=0.6, metadata=_doc("Poisson-disk minimum distance between kernels = factor * h_L; 0.3..1"))
     regenerate_every: int = field(default=1, metadata=_doc("regenerate the instant kernels every this many frames (the paper: 1)"))
     curl_form: Literal["symmetric", "difference"] = field(
-        default="symmetric",
-        metadata=_doc("'symmetric': Eq. 5 as the paper (Price 2009); 'difference': sum V_l (u_k - u_l) x grad W, exact for uniform flow on irregular kernels"),
+        default="difference",
+        metadata=_doc("'difference': the curl of the corrected velocity gradient over the kernels, zero for a uniform flow and exact "
+                      "for a rigid rotation on Poisson-disk kernels; 'symmetric': Eq. 5 as the paper writes it (Price 2009), which "
+                      "pushes uniformly moving water (not zero on irregular kernels)"),
     )
 
     def __post_init__(self):

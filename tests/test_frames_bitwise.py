@@ -1,9 +1,10 @@
 """CPU frames are bitwise the recorded ones: the guard of every change that must not move the numbers.
 
 ``tests/data/frame_hashes.json`` holds the SHA-256 of every frame array (positions and each point
-field) of a few short runs at reduced resolution, recorded on the CPU from the tree before the
-architecture rebuild (``python tests/test_frames_bitwise.py --record`` rewrites it; do that only for a
-change that is meant to change the physics, and say so in the commit). A refactor that reorders a
+field) of a few short runs at reduced resolution, recorded on the CPU (``python tests/test_frames_bitwise.py
+--record`` rewrites it; do that only for a change that is meant to change the physics, and say so in the
+commit). The conventional cases date from before the architecture rebuild; the method cases were
+re-recorded when the normal and large scales got the kernel-gradient correction. A refactor that reorders a
 sum, changes a constant or drops a pass changes a hash.
 
 Broken on purpose to see it fail: the dam break's viscosity 1.0e-5 -> 1.0001e-5 (the three dam-break

@@ -111,12 +111,34 @@ def _run(overrides, frames=4):
     return sim, sim.frame()
 
 
-def test_all_terms_off_is_the_plain_step():
-    sim_a, fa = _run([])
-    sim_b, fb = _run(list(CONVENTIONAL_OVERRIDES))
-    assert [n for n, _ in sim_a.passes] == [n for n, _ in sim_b.passes]
-    assert np.array_equal(fa.positions, fb.positions) and np.array_equal(fa.point_data["velocity"], fb.point_data["velocity"])
-    assert not any(k.startswith("vorticity") for k in fa.point_data)
+def test_all_terms_off_is_the_plain_step(tmp_path):
+    """The dam break (full method) with the conventional overrides against the same scene with no turbulence
+    table at all: the same passes, no array of the method, bitwise the same frames.
+
+    Broken on purpose: ``TurbulenceMethod.active = True`` whatever the scene says (failed: the method's arrays
+    existed), and the default of ``turbulence.hermite`` flipped to true (failed: the plain scene had Hermite on)."""
+    import re
+
+    text = (SCENES / "dam_break.toml").read_text()
+    plain_text = re.split(r"^\[turbulence", text, flags=re.M)[0]
+    plain_file = tmp_path / "dam_break_plain.toml"
+    plain_file.write_text(plain_text)
+    coarse = ["particles.spacing=0.05"]
+    plain = Simulation(load_scene(plain_file, coarse), device=DEVICE)
+    assert not plain.scene.turbulence.hermite and plain.scene.turbulence.active_scales() == ()
+    twin = Simulation(load_scene(SCENES / "dam_break.toml", [*coarse, *CONVENTIONAL_OVERRIDES]), device=DEVICE)
+    assert Simulation(load_scene(SCENES / "dam_break.toml", coarse), device=DEVICE).turbulence.active  # the scene has the method on
+    assert [n for n, _ in plain.passes] == [n for n, _ in twin.passes]
+    for sim in (plain, twin):
+        assert not sim.turbulence.active and not hasattr(sim.turbulence, "accel_ext") and sim.turbulence.scales == {}
+    for _ in range(3):
+        plain.advance_frame()
+        twin.advance_frame()
+    fa, fb = plain.frame(), twin.frame()
+    assert sorted(fa.point_data) == sorted(fb.point_data) and not any(k.startswith("vorticity") for k in fa.point_data)
+    assert np.array_equal(fa.positions, fb.positions)
+    for key in fa.point_data:
+        assert np.array_equal(fa.point_data[key], fb.point_data[key]), key
 
 
 @pytest.mark.parametrize(
@@ -143,7 +165,7 @@ def test_each_term_runs_stably_and_writes_its_field(overrides, fields):
     assert f.point_data["speed"].max() < 10.0
 
 
-@pytest.mark.parametrize("form, min_corr", [("symmetric", 0.75), ("difference", 0.9)])
+@pytest.mark.parametrize("form, min_corr", [("symmetric", 0.75), ("difference", 0.99)])
 def test_instant_kernels_large_scale_vorticity_of_a_shear_wave(form, min_corr):
     from solver.turbulence.instant_kernels import InstantKernels
 

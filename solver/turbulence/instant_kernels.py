@@ -22,6 +22,7 @@ import warp as wp
 from ..kernels import cubic_grad_w, cubic_w
 from ..model import SphParams
 from ..neighbors import image_active, image_count, image_offset
+from .normal import curl_of_gradient, gradient_pair, well_conditioned
 from .poisson_disk import PoissonDiskSampler
 
 
@@ -38,8 +39,10 @@ def kernel_average_sums(
     sum_u: wp.array(dtype=wp.vec3),
     sum_rho: wp.array(dtype=float),
     sum_w: wp.array(dtype=float),
+    sum_offset: wp.array(dtype=wp.vec3),
 ):
-    """Particle i adds w_ki u_i, w_ki rho_i and w_ki to every kernel k within h_L (Sec. 4.2's weighted averages).
+    """Particle i adds w_ki u_i, w_ki rho_i, w_ki and w_ki (x_i - X_k) to every kernel k within h_L (Sec. 4.2's
+    weighted averages; the last gives the centroid the average u_L,k belongs to).
 
     One thread per particle, scattering with atomics, instead of one thread per kernel gathering: a
     kernel holds ~1,000 particles (h_L = 3H), so the gather ran ~1,000-particle loops on only ~1,000
@@ -58,6 +61,7 @@ def kernel_average_sums(
                     wp.atomic_add(sum_u, k, w * ui)
                     wp.atomic_add(sum_rho, k, w * ri)
                     wp.atomic_add(sum_w, k, w)
+                    wp.atomic_add(sum_offset, k, w * (q - centers[k]))
 
 
 @wp.kernel
@@ -65,19 +69,24 @@ def kernel_average_finish(
     sum_u: wp.array(dtype=wp.vec3),
     sum_rho: wp.array(dtype=float),
     sum_w: wp.array(dtype=float),
+    sum_offset: wp.array(dtype=wp.vec3),
     rest_density: float,
     u_large: wp.array(dtype=wp.vec3),
     rho_large: wp.array(dtype=float),
+    offset: wp.array(dtype=wp.vec3),
 ):
-    """u_L,k = sum_j w_kj u_j / sum_j w_kj and rho_L,k likewise (rest density and zero velocity for an empty kernel)."""
+    """u_L,k = sum_j w_kj u_j / sum_j w_kj, rho_L,k likewise, and the centroid offset sum_j w_kj (x_j - X_k) / sum_j w_kj
+    (rest density, zero velocity and offset for an empty kernel)."""
     k = wp.tid()
     sw = sum_w[k]
     if sw > 0.0:
         u_large[k] = sum_u[k] / sw
         rho_large[k] = sum_rho[k] / sw
+        offset[k] = sum_offset[k] / sw
     else:
         u_large[k] = wp.vec3(0.0)
         rho_large[k] = rest_density
+        offset[k] = wp.vec3(0.0)
 
 
 @wp.kernel
@@ -106,32 +115,51 @@ def kernel_vorticity(
     centers: wp.array(dtype=wp.vec3),
     u_large: wp.array(dtype=wp.vec3),
     rho_large: wp.array(dtype=float),
+    offset: wp.array(dtype=wp.vec3),
     volume: wp.array(dtype=float),
     p: SphParams,
     use_images: int,
     h_large: float,
     symmetric: int,
     omega: wp.array(dtype=wp.vec3),
+    valid: wp.array(dtype=float),
 ):
-    """Eq. 5: omega_k = -rho_k sum_l m_l (u_k/rho_k^2 + u_l/rho_l^2) x grad W_kl (symmetric != 0),
-    else the difference form omega_k = sum_l V_l (u_k - u_l) x grad W_kl (zero for uniform flow on any sampling)."""
+    """Eq. 5: omega_k = -rho_k sum_l m_l (u_k/rho_k^2 + u_l/rho_l^2) x grad W_kl (symmetric != 0, the paper's form;
+    not zero for a uniform flow on Poisson-disk kernels), else the difference form with the kernel-gradient
+    correction, curl(G L^-1) with G = sum_l V_l (u_l - u_k) (x) grad W_kl, L = sum_l V_l (c_l - c_k) (x) grad W_kl over
+    the centroids c_k = X_k + offset_k the averages u_L,k belong to: zero for a uniform flow and exact for every
+    linear field wherever L is well conditioned (solver/turbulence/normal.py). A kernel whose neighbour kernels
+    cannot give a gradient (L ill conditioned: a few neighbours, all in one plane) gets valid = 0 and takes no
+    part in Eq. 6's eta or in the interpolation back to the particles."""
     k = wp.tid()
     c = centers[k]
     rk = rho_large[k]
     uk = u_large[k] / (rk * rk)
     w = wp.vec3(0.0)
+    grad_u = wp.mat33(0.0)
+    moment = wp.mat33(0.0)
     for s in range(image_count(use_images)):
         if image_active(s, c, h_large, p):
             q = c + image_offset(s, p)
             for l in wp.hash_grid_query(kernel_grid, q, h_large):
                 if l != k or s != 0:
-                    g = cubic_grad_w(q - centers[l], h_large)
+                    d = q - centers[l]
+                    g = cubic_grad_w(d, h_large)
                     if symmetric != 0:
                         rl = rho_large[l]
                         w -= (rk * rl * volume[l]) * wp.cross(uk + u_large[l] / (rl * rl), g)
                     else:
-                        w += volume[l] * wp.cross(u_large[k] - u_large[l], g)
+                        grad_u += gradient_pair(u_large[l] - u_large[k], volume[l], g)
+                        moment += gradient_pair(offset[l] - offset[k] - d, volume[l], g)
+    ok = float(1.0)
+    if symmetric == 0:
+        if well_conditioned(moment):
+            w = curl_of_gradient(grad_u * wp.inverse(moment))
+        else:
+            w = wp.vec3(0.0)
+            ok = 0.0
     omega[k] = w
+    valid[k] = ok
 
 
 @wp.kernel
@@ -139,13 +167,14 @@ def kernel_direction(
     kernel_grid: wp.uint64,
     centers: wp.array(dtype=wp.vec3),
     omega: wp.array(dtype=wp.vec3),
+    valid: wp.array(dtype=float),
     volume: wp.array(dtype=float),
     p: SphParams,
     use_images: int,
     h_large: float,
     direction: wp.array(dtype=wp.vec3),
 ):
-    """eta_k = sum_l V_l (|omega_l| - |omega_k|) grad W_kl, normalised (Eq. 6)."""
+    """eta_k = sum_l V_l (|omega_l| - |omega_k|) grad W_kl over the valid kernels l, normalised (Eq. 6)."""
     k = wp.tid()
     c = centers[k]
     mk = wp.length(omega[k])
@@ -154,7 +183,7 @@ def kernel_direction(
         if image_active(s, c, h_large, p):
             q = c + image_offset(s, p)
             for l in wp.hash_grid_query(kernel_grid, q, h_large):
-                eta += (volume[l] * (wp.length(omega[l]) - mk)) * cubic_grad_w(q - centers[l], h_large)
+                eta += (valid[l] * volume[l] * (wp.length(omega[l]) - mk)) * cubic_grad_w(q - centers[l], h_large)
     le = wp.length(eta)
     if le > 1.0e-12:
         eta = eta / le
@@ -167,6 +196,7 @@ def kernels_to_particles(
     centers: wp.array(dtype=wp.vec3),
     omega_k: wp.array(dtype=wp.vec3),
     direction_k: wp.array(dtype=wp.vec3),
+    valid: wp.array(dtype=float),
     x: wp.array(dtype=wp.vec3),
     p: SphParams,
     use_images: int,
@@ -174,7 +204,7 @@ def kernels_to_particles(
     omega: wp.array(dtype=wp.vec3),
     direction: wp.array(dtype=wp.vec3),
 ):
-    """Shepard interpolation of kernel vorticity and confinement direction to particle i."""
+    """Shepard interpolation of the valid kernels' vorticity and confinement direction to particle i (zero where none)."""
     i = wp.tid()
     xi = x[i]
     so = wp.vec3(0.0)
@@ -184,7 +214,7 @@ def kernels_to_particles(
         if image_active(s, xi, h_large, p):
             q = xi + image_offset(s, p)
             for k in wp.hash_grid_query(kernel_grid, q, h_large):
-                w = cubic_w(wp.length(q - centers[k]), h_large)
+                w = valid[k] * cubic_w(wp.length(q - centers[k]), h_large)
                 so += w * omega_k[k]
                 sn += w * direction_k[k]
                 sw += w
@@ -224,6 +254,9 @@ class InstantKernels:
         self.sum_u = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
         self.sum_rho = wp.zeros(self.capacity, dtype=float, device=device)
         self.sum_w = wp.zeros(self.capacity, dtype=float, device=device)
+        self.sum_offset = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
+        self.offset = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
+        self.valid = wp.zeros(self.capacity, dtype=float, device=device)
         self.count = 0
         self.generations = 0
 
@@ -250,11 +283,15 @@ class InstantKernels:
         self.sum_u.zero_()
         self.sum_rho.zero_()
         self.sum_w.zero_()
-        wp.launch(kernel_average_sums, dim=n, inputs=[self.grid.id, c, x, vel, rho, p, im, r, self.sum_u, self.sum_rho, self.sum_w], device=self.device, block_dim=self.block_dim)
-        wp.launch(kernel_average_finish, dim=k, inputs=[self.sum_u, self.sum_rho, self.sum_w, p.rest_density, self.u, self.rho], device=self.device)
-        wp.launch(kernel_vorticity, dim=k, inputs=[self.grid.id, c, self.u, self.rho, self.volume, p, im, r, self.symmetric, self.omega], device=self.device)
-        wp.launch(kernel_direction, dim=k, inputs=[self.grid.id, c, self.omega, self.volume, p, im, r, self.direction], device=self.device)
-        wp.launch(kernels_to_particles, dim=n, inputs=[self.grid.id, c, self.omega, self.direction, x, p, im, r, omega_out, direction_out], device=self.device, block_dim=self.block_dim)
+        self.sum_offset.zero_()
+        wp.launch(kernel_average_sums, dim=n, inputs=[self.grid.id, c, x, vel, rho, p, im, r, self.sum_u, self.sum_rho, self.sum_w, self.sum_offset],
+                  device=self.device, block_dim=self.block_dim)
+        wp.launch(kernel_average_finish, dim=k, inputs=[self.sum_u, self.sum_rho, self.sum_w, self.sum_offset, p.rest_density, self.u, self.rho, self.offset],
+                  device=self.device)
+        wp.launch(kernel_vorticity, dim=k, inputs=[self.grid.id, c, self.u, self.rho, self.offset, self.volume, p, im, r, self.symmetric, self.omega, self.valid],
+                  device=self.device)
+        wp.launch(kernel_direction, dim=k, inputs=[self.grid.id, c, self.omega, self.valid, self.volume, p, im, r, self.direction], device=self.device)
+        wp.launch(kernels_to_particles, dim=n, inputs=[self.grid.id, c, self.omega, self.direction, self.valid, x, p, im, r, omega_out, direction_out], device=self.device, block_dim=self.block_dim)
 
     def centers_numpy(self) -> np.ndarray:
         return self.sampler.samples.numpy()[: self.count].copy()

@@ -26,7 +26,7 @@ from ..model import SphParams
 from ..neighbors import NeighborList, pair_vector
 from .confinement import MIN_GRADIENT, confinement_force, eta_pair
 from .evolution import ScaleState, evolved, laplacian_weight
-from .normal import curl_pair
+from .normal import corrected_curl, curl_pair, gradient_pair
 from .ssv import div_tau_pair, small_scale_vorticity
 
 SCALES = ("large", "normal", "small")
@@ -52,7 +52,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
     """One walk of the fluid lists (and, for viscosity, the boundary lists) for the terms switched on.
 
     - ``viscosity``: forces.py's Laplacian on the Hermite u_t, fluid and wall terms: accel_ext = a^v;
-    - ``curl``: omega_normal = sum_j V_j (u_i - u_j) x grad W_ij (Eq. 3);
+    - ``curl``: omega_normal = curl(G L^-1) (Eq. 3 with the kernel-gradient correction, solver/turbulence/normal.py);
     - ``ssv``: div tau (Eq. 13) and omega_small = |div tau| curl u' (Eq. 11), tau and u' from the SSV filter.
     """
 
@@ -76,7 +76,8 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
         ui = vel[i]
         eps = 0.01 * p.support * p.support
         visc = wp.vec3(0.0)
-        w = wp.vec3(0.0)
+        grad_u = wp.mat33(0.0)
+        moment = wp.mat33(0.0)
         div = wp.vec3(0.0)
         curl_up = wp.vec3(0.0)
         ti = wp.mat33(0.0)
@@ -96,7 +97,9 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
                     if fluid_viscosity:
                         visc += viscosity_pair(ui, vel[j], rho[j], d, g, eps, p)
                 if wp.static(curl):
-                    w += curl_pair(ui, vel[j], p.mass / rho[j], g)
+                    vol_j = p.mass / rho[j]
+                    grad_u += gradient_pair(vel[j] - ui, vol_j, g)
+                    moment += gradient_pair(-d, vol_j, g)
                 if wp.static(ssv):
                     vol = p.mass / rho[j]
                     div += div_tau_pair(ti, tau[j], vol, g)
@@ -114,7 +117,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
                     k += 1
             accel_ext[i] = visc
         if wp.static(curl):
-            omega_normal[i] = w
+            omega_normal[i] = corrected_curl(grad_u, moment)
         if wp.static(ssv):
             omega_small[i] = small_scale_vorticity(div, curl_up)
 

@@ -1,0 +1,88 @@
+"""Each vorticity scale against known answers: zero for a uniform translation, 2 Omega for a rigid rotation.
+
+The fields are laid on the particles directly (u_t), and the scale's own passes are run by name from
+the step's pass list, so what is checked is the computed vorticity of Eq. 3 (normal) and Eq. 5
+(large: instant kernels on Poisson-disk samples), and Eq. 11 (small) for the translation. Two
+geometries: a fully periodic box (no free surface) and a block of water in an empty box (a free
+surface on all six sides, where the plain SPH curl is wrong by up to half).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from paths import SCENES
+from solver.scene import load_scene
+from solver.simulation import Simulation
+
+METHOD = ["turbulence.hermite=true", "turbulence.epsilon=0.1", "turbulence.large.k=0.5", "turbulence.normal.k=1.0", "turbulence.small.k=0.05"]
+GEOMETRIES = {
+    # periodic box: every particle has a full neighbourhood
+    "periodic": ["domain.periodic=[\"x\",\"y\",\"z\"]", "domain.walls=false", "domain.hi=[0.6,0.6,0.6]", "fluid_blocks.0.lo=[0,0,0]",
+                 "fluid_blocks.0.hi=[0.6,0.6,0.6]"],
+    # a block with six free surfaces, far from any wall
+    "free surface": ["domain.walls=false", "domain.hi=[1.0,1.0,1.0]", "fluid_blocks.0.lo=[0.2,0.2,0.2]", "fluid_blocks.0.hi=[0.7,0.7,0.7]"],
+}
+UNIFORM = np.array([1.0, 0.5, -0.3])
+OMEGA = np.array([0.3, -0.5, 1.0])  # rigid rotation rate [1/s]; the vorticity is 2 Omega
+
+
+def _sim(geometry: str) -> Simulation:
+    overrides = ["gravity=[0,0,0]", "particles.spacing=0.04", *METHOD, *GEOMETRIES[geometry]]
+    return Simulation(load_scene(SCENES / "quick.toml", overrides), device="cpu")
+
+
+def _computed(sim: Simulation, velocity) -> dict[str, np.ndarray]:
+    """Lay ``velocity(x)`` on the particles as u_t and run each scale's passes; the computed vorticity by scale."""
+    s, n = sim.state, sim.particle_count
+    x = s.x.numpy()[:n].astype(np.float64)
+    u = np.zeros((s.capacity, 3), np.float32)
+    u[:n] = velocity(x)
+    s.u.assign(u)
+    passes = dict(sim.passes)
+    sim.regenerate_instant_kernels(seed=7)
+    for name in ("vorticity large (instant kernels)", "vorticity small: 2H filter (SSV)", "neighbour walk: viscosity at t, SPH curl, div tau"):
+        passes[name]()
+    return {name: sc.computed.numpy()[:n] for name, sc in sim.turbulence.scales.items()}, x
+
+
+@pytest.mark.parametrize("geometry", sorted(GEOMETRIES))
+def test_every_scale_is_zero_for_a_uniform_translation(geometry):
+    """Broken on purpose: the large scale's paper form (curl_form = "symmetric") gave |omega_L| up to 7 1/s here."""
+    sim = _sim(geometry)
+    omega, _ = _computed(sim, lambda x: np.tile(UNIFORM, (len(x), 1)))
+    assert sorted(omega) == ["large", "normal", "small"]
+    scale = np.linalg.norm(UNIFORM) / sim.model.support  # U / H
+    for name, w in omega.items():
+        assert np.abs(w).max() <= 1e-4 * scale, f"{name}: |omega| up to {np.abs(w).max():.3g} 1/s for a uniform flow"
+
+
+@pytest.mark.parametrize("scale", ["normal", "large"])
+def test_resolved_scales_give_twice_the_rotation_rate_of_a_rigid_rotation(scale):
+    """Every particle of a free block, surface and corners included (a rigid rotation is not periodic).
+
+    Broken on purpose: the plain SPH curl (no moment correction) was up to 58 % off at the free surface's corners."""
+    sim = _sim("free surface")
+    centre = 0.5 * (np.asarray(sim.scene.fluid_blocks[0].lo) + np.asarray(sim.scene.fluid_blocks[0].hi))
+    omega, x = _computed(sim, lambda x: np.cross(OMEGA, x - centre))
+    error = np.linalg.norm(omega[scale] - 2 * OMEGA, axis=1) / np.linalg.norm(2 * OMEGA)
+    print(scale, "largest relative error", error.max(), "mean", error.mean())
+    assert error.max() < 2e-3
+
+
+def test_a_uniformly_moving_block_keeps_its_speed_under_the_full_method():
+    """Three frames of a free block moving at U with no gravity: the confinement adds nothing (<= 0.1 % target).
+
+    Broken on purpose: curl_form = "symmetric" (the paper's Eq. 5) changed the mean speed by 0.3 %."""
+    overrides = ["gravity=[0,0,0]", "particles.spacing=0.04", *METHOD, *GEOMETRIES["free surface"],
+                 "fluid_blocks.0.velocity=[1.0,0.5,-0.3]", "output.frame_rate=50"]
+    sim = Simulation(load_scene(SCENES / "quick.toml", overrides), device="cpu")
+    u0 = np.linalg.norm(sim.frame().point_data["velocity"], axis=1).mean()
+    for _ in range(3):
+        sim.advance_frame()
+    frame = sim.frame()
+    u = np.linalg.norm(frame.point_data["velocity"], axis=1).mean()
+    assert abs(u / u0 - 1.0) <= 1e-3
+    for name in ("large", "normal", "small"):
+        assert np.abs(frame.point_data[f"vorticity_{name}"]).max() <= 1e-3 * np.linalg.norm(UNIFORM) / sim.model.support
