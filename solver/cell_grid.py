@@ -10,7 +10,7 @@ distance: two loads of ``first`` and one straight loop per row. Candidates per q
 
 Measured on the 2-vCPU VM (24k dam break after 2 frames, each pass timed alone, against the tree
 before this grid): the neighbour query 23.5 -> 19.3 ms, the SSV pass 118 -> 92 ms; on an H100 at 1M
-the neighbour pass 1.73 -> 1.22 ms and SSV 8.9 -> 5.0 ms (docs/performance.md, Finding 7). Cells of
+the neighbour pass 1.73 -> 1.22 ms and SSV 8.9 -> 5.0 ms (docs/performance.md, "The cell grid"). Cells of
 side H/2 halve the candidates again (73, 377) but walk 2.8x the rows: slower on the CPU (query 19 -> 26
 ms, SSV 90 -> 110 ms) and within noise on the H100; ``cells_per_radius`` keeps the choice open.
 

@@ -2,7 +2,7 @@
 
 A kernel in which every particle does ``wp.atomic_add(stats, 0, value)`` serialises a
 million updates on one address: on an H100 that cost ~1.2 ms per PCISPH iteration at
-1M particles (docs/performance.md, Finding 8). Here a reduction is two launches:
+1M particles (docs/performance.md, "Reductions without same-address atomics"). Here a reduction is two launches:
 
 1. ``threads`` threads (about n / 16) each walk a strided slice of the array (coalesced:
    thread t reads t, t + threads, ...), keep a partial sum and maximum in registers, and

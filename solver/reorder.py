@@ -9,7 +9,7 @@ Two orders use it:
   sorted order (solver/cell_grid.py; x fastest), so that particles that
   share a grid cell are adjacent in memory. Neighbour gathers of a warp of
   threads then read a few contiguous runs instead of scattered sectors
-  (docs/performance.md, finding 5).
+  (docs/performance.md).
 * **kept order** (:meth:`ParticleReorder.compact`): the particles an outflow
   face did not remove, in their old order (emitter.py decides which).
 

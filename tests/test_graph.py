@@ -83,7 +83,7 @@ def test_emitters_keep_the_host_loop():
 
 
 def test_graph_path_stops_on_the_detector_instead_of_looping():
-    # bench_stability's detector probe: a sound speed far below the flow speed, a large step
+    # pipelines.bench.stability's detector probe: a sound speed far below the flow speed, a large step
     probe = ["solver.method=wcsph", "solver.cfl=1.0", "solver.wcsph.speed_of_sound=0.5", "solver.max_dt=0.05"]
     sim = Simulation(load_scene(SCENES / "quick.toml", probe), device=DEVICE, graph=True)
     with pytest.raises(SimulationError, match="simulation unstable"):

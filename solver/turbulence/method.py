@@ -102,7 +102,7 @@ class TurbulenceMethod:
     def passes(self) -> list[tuple[str, Callable[[], None]]]:
         """The method's passes in step order; names are the per-pass profile's rows.
 
-        Fused (docs/performance.md, Finding 9): viscosity at t, the normal scale's curl and the SSV
+        Fused (docs/performance.md, "Fused method walks"): viscosity at t, the normal scale's curl and the SSV
         div tau share one neighbour walk; Eq. 12 for all scales is one walk, Eq. 6 for all scales
         another (which also commits the carried vorticity).
         """
