@@ -419,8 +419,9 @@ def cmd_run(args) -> int:
     with StopSignals() as signals:
         try:
             return _run(args, signals)
-        except RunStopped as stop:  # before the frame loop (building, compiling): nothing of this run to keep
-            print(f"turbsph: stopped by {stop}", file=sys.stderr)
+        except RunStopped as stop:  # before the frame loop (building, compiling): no frame of this process written
+            hint = f"; 'turbsph run --resume {args.resume}' continues it" if args.resume else ""
+            print(f"turbsph: stopped by {stop} before the first frame{hint}", file=sys.stderr)
             return _stop_exit_code(stop.signum)
 
 
