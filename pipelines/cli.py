@@ -168,7 +168,8 @@ def _prepare_out_dir(path: Path, series_name: str, overwrite: bool) -> None:
     existing = path / f"{series_name}.pvd"
     try:
         if existing.exists() and not overwrite:
-            raise CliError(f"output folder {path} already holds a series ({existing.name}); pass --overwrite to replace it or choose another --out")
+            resume = f", 'turbsph run --resume {path}' to continue it" if (path / "checkpoint.npz").is_file() else ""
+            raise CliError(f"output folder {path} already holds a series ({existing.name}); pass --overwrite to replace it{resume} or choose another --out")
         other = _other_scene_in(path, series_name)
         if other is not None and not overwrite:
             raise CliError(f"output folder {path} holds a run of another scene ({other!r}); pass --overwrite to replace it or choose another --out")
