@@ -22,6 +22,9 @@ def hermite_weights(r: float) -> np.ndarray:
     return np.array([r**3, r**2, r, 1.0]) @ HERMITE_BASIS
 
 
+HERMITE_TANGENT_WEIGHT = wp.constant(float(hermite_weights(0.5)[2]))  # 1/8: the weight of dt a_{t-1} (and -dt a_t) at r = 1/2
+
+
 @wp.kernel
 def velocity_at_t(
     v_half_prev: wp.array(dtype=wp.vec3),
@@ -39,5 +42,5 @@ def velocity_at_t(
     out = lin
     if use_hermite != 0:
         if wp.length(lin) > threshold:
-            out = lin + (0.125 * dt[0]) * (accel_prev[i] - accel[i])
+            out = lin + (HERMITE_TANGENT_WEIGHT * dt[0]) * (accel_prev[i] - accel[i])
     u[i] = out
