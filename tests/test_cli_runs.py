@@ -168,3 +168,26 @@ def test_conventional_twin_summary_walls_and_preview(tmp_path):
     assert np.allclose(walls.bounds, (0.0, 0.8, 0.0, 0.5, 0.0, 0.24))
     image = imread(out / "preview.png")
     assert image.shape[0] > 100 and image[..., :3].std() > 0.05, "the preview is blank"
+
+
+def test_extending_an_emitter_run_grows_its_capacity(tmp_path):
+    """The stream (an emitter) at 4 cm: 2 frames then ``--resume --frames 4`` equals an uninterrupted 4-frame run
+    bitwise, with the 4-frame run's particle capacity (emitters emit for longer).
+
+    Broken on purpose (``_restore`` not raising the stored capacity): "checkpoint capacity 24 differs from this
+    scene's 48 particles", exit 2; failed.
+    """
+    import pyvista as pv
+
+    stream = REPO / "sample_scenes" / "stream.toml"
+    settings = ("--set", "particles.spacing=0.04", *CPU, "--quiet")
+    short, full = tmp_path / "short", tmp_path / "full"
+    for out, frames in ((short, "2"), (full, "4")):
+        proc = run_cli("run", stream, "--out", out, "--frames", frames, *settings)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    extended = run_cli("run", "--resume", short, "--frames", "4", "--quiet")
+    assert extended.returncode == 0, extended.stderr[-3000:]
+    for i in range(5):
+        a, b = pv.read(short / f"stream_{i:06d}.vtu"), pv.read(full / f"stream_{i:06d}.vtu")
+        assert a.n_points == b.n_points and np.array_equal(a.points, b.points), i
+    assert a.field_data["capacity"][0] == b.field_data["capacity"][0] > pv.read(short / "stream_000002.vtu").field_data["capacity"][0]
