@@ -33,9 +33,9 @@ def _timed(fn, device, repeats: int) -> float:
 def measure(size: int, device: str, frames: int) -> dict:
     import warp as wp
 
-    from pipelines.bench.common import sample_scene, spacing_for_count
-    from solver.scene import load_scene
-    from solver.simulation import Simulation
+    from turbsph.pipelines.bench.common import sample_scene, spacing_for_count
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation
 
     scene = sample_scene("dam_break.toml")
     spacing, _ = spacing_for_count(scene, size)
@@ -90,7 +90,7 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=10, help="timed whole frames (default 10)")
     ap.add_argument("--json", help="write the records here (JSON)")
     args = ap.parse_args(argv)
-    from pipelines.bench.common import init_warp, parse_sizes
+    from turbsph.pipelines.bench.common import init_warp, parse_sizes
 
     init_warp()
 

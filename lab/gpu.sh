@@ -52,7 +52,7 @@ export PYTHONPATH=$ROOT${PYTHONPATH:+:$PYTHONPATH}
 python -c "import warp" 2>/dev/null || { note "Warp is not importable here: install warp-lang first (lab/README.md)"; exit 2; }
 DEVICE=${DEVICE:-cuda}
 { nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader 2>/dev/null || echo "no nvidia-smi here"; } | tee "$OUT/gpu.txt"
-BENCH="python -m pipelines.cli bench"  # `turbsph bench`, from this tree (a command, so that timeout can run it)
+BENCH="python -m turbsph.pipelines.cli bench"  # `turbsph bench`, from this tree (a command, so that timeout can run it)
 
 case "$MODE" in
 cuda-tests)
@@ -66,8 +66,8 @@ table1)
   for scene in dam_break stream; do
     spacing=$(python - "$scene" "$SCALE" <<'PY'
 import sys
-from pipelines.bench.common import sample_scene
-from solver.scene import load_scene
+from turbsph.pipelines.bench.common import sample_scene
+from turbsph.solver.scene import load_scene
 print(f"{load_scene(sample_scene(sys.argv[1] + '.toml')).particles.spacing * float(sys.argv[2]) ** (-1 / 3):.6g}")
 PY
 )
@@ -79,7 +79,7 @@ largest)
     timeout 200 $BENCH speed --device "$DEVICE" --sizes "${SIZES:-4M}" --variants method --loops host --min-seconds 0.5 --json "$OUT/speed_4M.json"; keep
     LARGEST=$(python - "$OUT/speed_4M.json" "$DEVICE" <<'PY'
 import json, sys
-from pipelines.bench.common import init_warp
+from turbsph.pipelines.bench.common import init_warp
 row = json.load(open(sys.argv[1]))["rows"][0]
 dev = init_warp().get_device(sys.argv[2])
 print(int(0.85 * (dev.total_memory if dev.is_cuda else 16e9) / row["bytes_per_particle"]))
@@ -113,7 +113,7 @@ scenes)
   R=${TMPDIR:-/tmp}/turbsph_runs; mkdir -p "$R"
   run() {  # run NAME LIMIT_S ARGS...: `turbsph run` on cuda into $R/NAME
     local name=$1 lim=$2; shift 2
-    timeout "$lim" python -m pipelines.cli run "$@" --device "$DEVICE" --out "$R/$name" --overwrite --quiet --checkpoint-every 0 > "$R/$name.log" 2>&1; keep
+    timeout "$lim" python -m turbsph.pipelines.cli run "$@" --device "$DEVICE" --out "$R/$name" --overwrite --quiet --checkpoint-every 0 > "$R/$name.log" 2>&1; keep
     echo "$name: $(tail -c 300 "$R/$name.log" | tr "\n" " ")"
   }
   pick() {  # pick NAME FRAMES...: the run's records and the named frames, relative to $R
@@ -128,7 +128,7 @@ scenes)
   (cd "$R" && pick stream_method 50 77 87 100 103 117 147 150 177 | tar -cf - -T - | split -b 15M - "$OUT/stream_method.tar.")
   (cd "$R" && pick stream_conventional 50 100 150 | tar -cf "$OUT/stream_conventional.tar" -T -)
   (cd "$R" && { pick dam_break_method 50 100 150; pick dam_break_conventional 50 100 150; } | tar -cf "$OUT/dam_break.tar" -T -)
-  python -m pipelines.cli figure table1 "$R/dam_break_conventional" "$R/dam_break_method" "$R/stream_conventional" "$R/stream_method" \
+  python -m turbsph.pipelines.cli figure table1 "$R/dam_break_conventional" "$R/dam_break_method" "$R/stream_conventional" "$R/stream_method" \
     --out "$OUT/table1.md"; keep
   cat "$OUT/table1.md" ;;
 old-vs-new)
@@ -136,7 +136,7 @@ old-vs-new)
   [ -d "$OLD/pipelines" ] || { note "no older tree at $OLD: run 'lab/gpu.sh prepare-old REF' where git is, and carry lab/trees"; exit 2; }
   sizes=${SIZES:-24k,1M}
   # each tree compiles its own kernels; the older tree's bench may know fewer options: only common ones here
-  (cd "$OLD" && PYTHONPATH=$OLD timeout 270 python -m pipelines.cli bench speed --device "$DEVICE" --sizes "$sizes" --loops host --profile \
+  (cd "$OLD" && PYTHONPATH=$OLD timeout 270 python -m turbsph.pipelines.cli bench speed --device "$DEVICE" --sizes "$sizes" --loops host --profile \
     --min-seconds 0.8 --json "$OUT/speed_old.json" --markdown "$OUT/speed_old.md"); keep
   timeout 270 $BENCH speed --device "$DEVICE" --sizes "$sizes" --loops host --profile --min-seconds 0.8 \
     --json "$OUT/speed_new.json" --markdown "$OUT/speed_new.md"; keep

@@ -13,7 +13,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from vtk_io.series import read_pvd, write_pvd
+from turbsph.vtk_io.series import read_pvd, write_pvd
 
 
 def subset(run_dir: Path) -> list[tuple[str, int, int]]:

@@ -18,9 +18,9 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from vtk_io import Series, read_series
-from vtk_io.reader import grid_arrays, grid_field_data
-from vtk_io.series import frame_index_from_name
+from turbsph.vtk_io import Series, read_series
+from turbsph.vtk_io.reader import grid_arrays, grid_field_data
+from turbsph.vtk_io.series import frame_index_from_name
 
 SCALES = ("large", "normal", "small")
 SCALE_UNITS = {"large": "1/s", "normal": "1/s", "small": "m/s^3"}  # omega_S = |div tau| |curl u'| (Eq. 11)

@@ -3,7 +3,7 @@
     turbsph run SCENE [--out DIR] [--device cpu|cuda] [--frames N] [--set key.path=value ...] [--conventional]
                       [--overwrite] [--preview] [--quiet] [--checkpoint-every N] [--step-loop auto|graph|host]
     turbsph run --resume RUN_DIR [--frames N] [--device cpu|cuda] [--quiet] [--checkpoint-every N]
-    turbsph figure ... | analyze ... | bench ...   (pipelines.figure_cli, pipelines.bench)
+    turbsph figure ... | analyze ... | bench ...   (turbsph.pipelines.figure_cli, pipelines.bench)
     turbsph --version
 
 The subcommands are one table, :data:`COMMANDS` (name -> register, run). A run
@@ -14,7 +14,7 @@ uninterrupted run: bit-identical on the CPU); ``--resume --frames N`` extends it
 ``run.json`` is written when the run starts, after every frame and at the end.
 SIGINT and SIGTERM let the frame in progress finish (a second one stops at once).
 
-Exit codes (:mod:`pipelines.errors`): 0 success; 1 internal error (a bug: the
+Exit codes (:mod:`turbsph.pipelines.errors`): 0 success; 1 internal error (a bug: the
 one-line message names the exception; set TURBSPH_DEBUG=1 for the traceback); 2
 bad input (scene, options, mesh files, output folder, device); 3 the simulation
 went unstable (every good frame is kept); 4 output could not be written (disk
@@ -41,8 +41,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Optional, Sequence
 
-from pipelines.bench import add_bench_commands, run_bench_command
-from pipelines.errors import (
+from turbsph.pipelines.bench import add_bench_commands, run_bench_command
+from turbsph.pipelines.errors import (
     EXIT_BAD_INPUT,
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
@@ -53,7 +53,7 @@ from pipelines.errors import (
     CliError,
     OneLineParser,
 )
-from pipelines.figure_cli import add_analyze_command, add_figure_command, run_figure_command
+from turbsph.pipelines.figure_cli import add_analyze_command, add_figure_command, run_figure_command
 
 _Parser = OneLineParser  # the parser class of every subcommand (usage errors: one line, exit 2)
 
@@ -375,7 +375,7 @@ def _stop_exit_code(signum: int) -> int:
 
 def _scene_from_arguments(args):
     """The scene of ``turbsph run SCENE [--set ...] [--frames N] [--conventional]``, its file and overrides."""
-    from solver.scene import SceneError, load_scene
+    from turbsph.solver.scene import SceneError, load_scene
 
     if args.scene is None:
         raise CliError("turbsph run: the following arguments are required: scene (or --resume RUN_DIR)")
@@ -451,10 +451,10 @@ def _run(args, signals: StopSignals) -> int:
         out = Path(args.resume)
         lock = _lock_run_folder(out)
 
-    from solver.checkpoint import CheckpointError, write_checkpoint
-    from solver.geometry import GeometryError
-    from solver.simulation import Simulation, SimulationError
-    from vtk_io import FrameWriteError, FrameWriter, write_obstacles
+    from turbsph.solver.checkpoint import CheckpointError, write_checkpoint
+    from turbsph.solver.geometry import GeometryError
+    from turbsph.solver.simulation import Simulation, SimulationError
+    from turbsph.vtk_io import FrameWriteError, FrameWriter, write_obstacles
 
     try:
         graph = {"auto": None, "graph": True, "host": False}[args.step_loop]
@@ -605,7 +605,7 @@ def _run(args, signals: StopSignals) -> int:
 
 
 def _check_surface_available() -> None:
-    from pipelines.surface import SurfaceError, check_available
+    from turbsph.pipelines.surface import SurfaceError, check_available
 
     try:
         check_available()
@@ -615,7 +615,7 @@ def _check_surface_available() -> None:
 
 def _write_surfaces(out: Path, series_name: str, spacing: float, rest_density: float, compressor: str, quiet: bool) -> str:
     """The surface series of a run folder (frames that lack one); its file name. Failures: one line, exit 4."""
-    from pipelines.surface import SurfaceError, print_progress, write_surface_series
+    from turbsph.pipelines.surface import SurfaceError, print_progress, write_surface_series
 
     try:
         pvd = write_surface_series(out, series_name, spacing=spacing, rest_density=rest_density, compressor=compressor,
@@ -641,7 +641,7 @@ def add_surface_command(sub) -> None:
 
 def cmd_surface(args) -> int:
     """``turbsph surface RUN_DIR``: the surface series from the frames and run.json of a run folder."""
-    from pipelines.surface import SurfaceError, print_progress, write_surface_series
+    from turbsph.pipelines.surface import SurfaceError, print_progress, write_surface_series
 
     _check_surface_available()
     folder = Path(args.run_dir)
@@ -697,7 +697,7 @@ class RunTotals:
 
 def _print_disk_estimate(out: Path, writers: Sequence, index: int, frames: int) -> None:
     """After frame ``index`` (the first this process simulated): its size times the frames left, against the free space."""
-    from vtk_io.series import frame_file_name
+    from turbsph.vtk_io.series import frame_file_name
 
     for writer in writers:
         writer.flush()
@@ -736,7 +736,7 @@ def _print_summary(out: Path, scene, progress, totals: RunTotals, last_good: int
 
 def _write_domain_walls(out: Path, scene, obstacle_names: set) -> Optional[str]:
     """Write the box's wall faces once as ``<name>_domain.vtp`` (open faces and periodic axes left out); the file name."""
-    from vtk_io import domain_walls_file_stem, domain_walls_mesh, wall_faces, write_obstacles
+    from turbsph.vtk_io import domain_walls_file_stem, domain_walls_mesh, wall_faces, write_obstacles
 
     domain = scene.domain
     if not domain.walls:
@@ -754,8 +754,8 @@ def _write_domain_walls(out: Path, scene, obstacle_names: set) -> Optional[str]:
 
 def _write_preview(out: Path, scene, index: int) -> Optional[Path]:
     """``--preview``: ``preview.png`` of frame ``index`` (headless); a warning, not a failure, if it cannot be made."""
-    from pipelines.figures import preview_image
-    from vtk_io.series import frame_file_name
+    from turbsph.pipelines.figures import preview_image
+    from turbsph.vtk_io.series import frame_file_name
 
     target = out / "preview.png"
     try:
@@ -779,7 +779,7 @@ def _resume_point(args):
 
     ``--frames N`` extends the run: the stored scene's ``output.frames`` becomes N (N at least the frames done).
     """
-    from solver.checkpoint import CheckpointError, read_checkpoint, scene_of
+    from turbsph.solver.checkpoint import CheckpointError, read_checkpoint, scene_of
 
     given = [name for name, value in (("SCENE", args.scene), ("--out", args.out), ("--set", args.overrides), ("--overwrite", args.overwrite),
                                       ("--conventional", args.conventional)) if value]
@@ -821,14 +821,14 @@ def _restore(ck, scene, device: str, graph):
     More frames can mean more particle slots (emitters emit for longer): the state is stored at the
     particle count, so the stored capacity is raised by what the emitters emit after the old end.
     """
-    from solver.checkpoint import Checkpoint, restore_simulation
+    from turbsph.solver.checkpoint import Checkpoint, restore_simulation
 
     arrays = ck.arrays
     old_frames = int(ck.meta.get("run_frames", scene.output.frames))
     if scene.emitters and not scene.particles.capacity and scene.output.frames > old_frames:
         import numpy as np
 
-        from solver.emitter import emitted_by
+        from turbsph.solver.emitter import emitted_by
 
         rate, spacing = scene.output.frame_rate, scene.particles.spacing
         more = sum(emitted_by(em, spacing, scene.output.frames / rate) - emitted_by(em, spacing, old_frames / rate) for em in scene.emitters)
@@ -841,8 +841,8 @@ def _restore(ck, scene, device: str, graph):
 
 def _check_series_before(folder: Path, series_name: str, last: int) -> None:
     """The series must hold frames 0..last (the checkpoint was written after they were on disk)."""
-    from vtk_io import read_pvd
-    from vtk_io.series import frame_index_from_name
+    from turbsph.vtk_io import read_pvd
+    from turbsph.vtk_io.series import frame_index_from_name
 
     pvd = folder / f"{series_name}.pvd"
     try:
@@ -857,7 +857,7 @@ def _check_series_before(folder: Path, series_name: str, last: int) -> None:
 
 def _drop_frames_after(folder: Path, series_names: Sequence[str], last: int, timings_path: Path) -> None:
     """Remove what a stopped run wrote after frame ``last``: frame files, temporary files, timing rows."""
-    from vtk_io.series import frame_index_from_name
+    from turbsph.vtk_io.series import frame_index_from_name
 
     for entry in folder.iterdir():
         name = entry.name
@@ -918,7 +918,7 @@ class RunRecord:
 
     def write(self, status: str, code: Optional[int], last_good: int, **extra) -> None:
         """Replace run.json; an unwritable folder is not an error here (the frames report it)."""
-        from solver.scene import scene_to_dict
+        from turbsph.solver.scene import scene_to_dict
 
         if self._scene_dict is None:
             self._scene_dict = scene_to_dict(self.scene)

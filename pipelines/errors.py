@@ -1,6 +1,6 @@
 """The CLI's exit codes, its user-facing error and its one-line argument parser.
 
-Imported by ``pipelines.cli`` and every verb module (``pipelines.figure_cli``), so
+Imported by ``turbsph.pipelines.cli`` and every verb module (``turbsph.pipelines.figure_cli``), so
 that they share one ``CliError`` class whichever module runs as ``__main__``.
 
 Exit codes

@@ -3,10 +3,10 @@
     turbsph figure NAME RUN_DIR [RUN_DIR_B ...] [--out FILE] [--frames 0,1,2,3] [--pdf] [--panel-size WxH] [--cmap NAME]
     turbsph analyze RUN_DIR [RUN_DIR ...] [--out DIR] [--frames ...] [--bins N]
 
-``pipelines.cli``'s command table registers them with :func:`add_figure_command`
+``turbsph.pipelines.cli``'s command table registers them with :func:`add_figure_command`
 and :func:`add_analyze_command` and hands a parsed ``figure`` / ``analyze``
-command to :func:`run_figure_command`; errors are :class:`pipelines.errors.CliError`
-(this module does not import ``pipelines.cli``). Nothing
+command to :func:`run_figure_command`; errors are :class:`turbsph.pipelines.errors.CliError`
+(this module does not import ``turbsph.pipelines.cli``). Nothing
 heavy (numpy, VTK, matplotlib) is imported until a verb runs, and nothing here
 writes into a run folder: outputs go where ``--out`` says, by default into the
 current folder.
@@ -18,7 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from pipelines.errors import EXIT_BAD_INPUT, EXIT_OUTPUT, CliError
+from turbsph.pipelines.errors import EXIT_BAD_INPUT, EXIT_OUTPUT, CliError
 
 FIGURES = {
     # name: (run folders it takes, what it shows)
@@ -33,7 +33,7 @@ RUN_COUNTS = {"figure3": 2, "figure4": 1, "figure5": 1, "figure7": 2, "figure8":
 
 
 def _cli_error(message: str, code: int = EXIT_BAD_INPUT) -> CliError:
-    """A :class:`pipelines.errors.CliError` (exit 2, bad input, unless ``code`` says otherwise)."""
+    """A :class:`turbsph.pipelines.errors.CliError` (exit 2, bad input, unless ``code`` says otherwise)."""
     return CliError(message, code)
 
 
@@ -147,7 +147,7 @@ def _table1(args) -> list[Path]:
 
 
 def build_figure(args):
-    """The :class:`pipelines.figures.FigureResult` a parsed ``figure`` command asks for (nothing written)."""
+    """The :class:`turbsph.pipelines.figures.FigureResult` a parsed ``figure`` command asks for (nothing written)."""
     from . import analysis, figures
 
     name = args.name

@@ -1,7 +1,7 @@
 """The paper's figures from turbsph runs, rendered headless (pyvista off-screen) and laid out with matplotlib.
 
-Each figure function takes opened series (``vtk_io.read_series`` or
-``pipelines.analysis.read_run``), never modifies them, and returns a
+Each figure function takes opened series (``turbsph.vtk_io.read_series`` or
+``turbsph.pipelines.analysis.read_run``), never modifies them, and returns a
 :class:`FigureResult`: the matplotlib figure, and for every panel the raw
 render with the camera transform that made it, so a caller (or a test) can
 project any particle to its pixel.
@@ -31,7 +31,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from vtk_io import Series
+from turbsph.vtk_io import Series
 
 from .analysis import SCALE_UNITS, SCALES, PipelineError, frame_number, read_frame
 

@@ -81,8 +81,8 @@ def write_surface_series(run_dir: str | os.PathLike, series_name: str, *, spacin
 
     import pyvista
 
-    from vtk_io import write_obstacles
-    from vtk_io.series import SeriesEntry, frame_index_from_name, read_pvd, write_pvd
+    from turbsph.vtk_io import write_obstacles
+    from turbsph.vtk_io.series import SeriesEntry, frame_index_from_name, read_pvd, write_pvd
 
     check_available()
     folder = Path(run_dir)

@@ -10,7 +10,7 @@ frame").
 
 The row and table functions (:func:`table1_row`, :func:`table1_markdown`) import no VTK, so that
 ``turbsph bench frames`` can print a Table 1 row where only Warp and numpy are installed; reading run
-folders goes through :mod:`pipelines.analysis` (VTK), imported when a run folder is read.
+folders goes through :mod:`turbsph.pipelines.analysis` (VTK), imported when a run folder is read.
 """
 
 from __future__ import annotations

@@ -31,9 +31,9 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from pipelines.bench.common import sample_scene
-from solver.scene import load_scene
-from solver.simulation import Simulation
+from turbsph.pipelines.bench.common import sample_scene
+from turbsph.solver.scene import load_scene
+from turbsph.solver.simulation import Simulation
 
 #: the reference data: carried by the package; TURBSPH_VALIDATION_DIR overrides it
 VALIDATION = Path(os.environ.get("TURBSPH_VALIDATION_DIR") or Path(__file__).resolve().parent / "data" / "validation")
@@ -257,8 +257,8 @@ def poiseuille_profile(eta: np.ndarray, t: float, *, force: float, nu: float, ha
 def shear_viscosity_lattice_factor(support_factor: float = 2.0) -> float:
     """Discrete/continuum ratio of the solver's SPH viscosity (forces.py: 2(d+2) nu sum V (u_ij.x_ij)/(r^2+0.01H^2) grad W)
     for a shear flow u_x(y) = y^2 on the rest lattice: the share of nu a laminar shear flow feels (0.70 at H = 2d)."""
-    from solver.kernels import cubic_grad_w_np, cubic_w_np, lattice_offsets
-    from solver.model import VISCOSITY_DIM_FACTOR
+    from turbsph.solver.kernels import cubic_grad_w_np, cubic_w_np, lattice_offsets
+    from turbsph.solver.model import VISCOSITY_DIM_FACTOR
 
     H = support_factor
     off = lattice_offsets(1.0, H)

@@ -5,7 +5,7 @@ State between steps: positions x_t and mid-step velocities u_{t-1/2}.
     x_{t+dt}  = x_t + dt u_{t+1/2}                      (drift)
 Velocities at integer times are interpolated. The conventional estimate is
 linear, u_t = (u_{t-1/2} + u_{t+1/2}) / 2; the Hermite correction (Eq. 2,
-Appendix B) replaces it in :mod:`solver.turbulence.hermite` where the scene asks.
+Appendix B) replaces it in :mod:`turbsph.solver.turbulence.hermite` where the scene asks.
 Before a_t is known (viscosity needs u_t), u_t is extrapolated from the previous
 step: u_t ~ u_{t-1/2} + (dt_prev / 2) a_{t-1}.
 """

@@ -235,6 +235,8 @@ def simulation_state_dict(sim) -> dict[str, np.ndarray]:
     out["emitter.next_time"] = np.array([so.next_time for so in src.sources], dtype=np.float64)
     for name, arr in sim.turbulence.carried_arrays().items():
         out[f"turbulence.carried.{name}"] = arr.numpy()[:n].copy()
+    for name, arr in sim.pressure.carried_arrays().items():
+        out[f"pressure.{name}"] = arr.numpy()[:n].copy()
     ik = sim.turbulence.kernels
     if ik is not None:
         k = ik.count
@@ -296,6 +298,8 @@ def load_simulation_state(sim, data) -> None:
             raise ValueError(f"checkpoint scalar {name!r} has shape {a.shape} {a.dtype}, expected {tuple(want.shape)} {want.numpy().dtype}")
         scalars[name] = a
     carried = {name: per_particle(f"turbulence.carried.{name}", np.float32, 3) for name in carried_arrays}
+    solver_arrays = sim.pressure.carried_arrays()
+    solver_state = {name: per_particle(f"pressure.{name}", np.float32, 0) for name in solver_arrays}
     if ik is not None:
         k = int(get("kernels.count"))
         centers, volume = get("kernels.centers"), get("kernels.volume")
@@ -310,6 +314,8 @@ def load_simulation_state(sim, data) -> None:
     s.count = n
     for name, arr in carried.items():
         carried_arrays[name].assign(arr)
+    for name, arr in solver_state.items():
+        solver_arrays[name].assign(arr)
     src = sim.sources
     src.emitted, src.removed, src.next_id = int(get("emitter.emitted")), int(get("emitter.removed")), int(get("emitter.next_id"))
     src.capacity_reached = bool(get("emitter.capacity_reached"))

@@ -13,9 +13,9 @@ Every shape has the same interface (see :class:`Shape`):
 * ``surface_mesh(resolution)`` -- ``(points, triangles)`` for visualization.
 * ``bounds()`` -- axis-aligned bounding box ``(lo, hi)``.
 
-The code lives in :mod:`solver.shapes` (interface, :class:`GeometryError`, Box, Sphere,
-Cylinder), :mod:`solver.mesh` (TriangleMesh), :mod:`solver.walls` (DomainWalls, the fluid
-lattice :func:`fill_box` and its size :func:`box_lattice_shape`) and :mod:`solver.point_sets`
+The code lives in :mod:`turbsph.solver.shapes` (interface, :class:`GeometryError`, Box, Sphere,
+Cylinder), :mod:`turbsph.solver.mesh` (TriangleMesh), :mod:`turbsph.solver.walls` (DomainWalls, the fluid
+lattice :func:`fill_box` and its size :func:`box_lattice_shape`) and :mod:`turbsph.solver.point_sets`
 (cell-hash pair search and greedy thinning); import it from here.
 """
 

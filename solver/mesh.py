@@ -1,8 +1,8 @@
 """Closed triangle-mesh obstacles: reading (meshio), welding and watertightness checks,
 Poisson-disk surface sampling and inside tests (generalized winding number).
 
-:class:`TriangleMesh` has the :class:`solver.shapes.Shape` interface; use it through
-:mod:`solver.geometry`.
+:class:`TriangleMesh` has the :class:`turbsph.solver.shapes.Shape` interface; use it through
+:mod:`turbsph.solver.geometry`.
 """
 
 from __future__ import annotations

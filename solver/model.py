@@ -2,7 +2,7 @@
 
 Everything here is fixed once the scene is built (spacing, support radius,
 particle mass, rest density, viscosity coefficients, domain and periodicity).
-Time-varying values live in :mod:`solver.state`.
+Time-varying values live in :mod:`turbsph.solver.state`.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 :func:`pairs_within` finds close pairs, :func:`close_pairs` orders them, :func:`thin_mask`
 thins a cloud greedily, :func:`voxel_first` keeps one point per voxel and
 :func:`group_offsets` numbers the items of consecutive groups (the index arithmetic of
-every vectorized "repeat per item" loop here and in :mod:`solver.mesh`).
+every vectorized "repeat per item" loop here and in :mod:`turbsph.solver.mesh`).
 """
 
 from __future__ import annotations

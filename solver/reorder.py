@@ -1,7 +1,7 @@
 """Permuting the particle arrays: cell sorting for memory locality, and compaction after outflow.
 
 Every per-particle array that lives from one step to the next (the state of
-:class:`solver.state.State` and the carried vorticity of each scale) is
+:class:`turbsph.solver.state.State` and the carried vorticity of each scale) is
 gathered through one index array, ``dst[k] = src[order[k]]`` for k < count.
 Two orders use it:
 
@@ -62,13 +62,16 @@ class ParticleReorder:
         The particle state; its vec3, float and int arrays are permuted.
     extra_vec3 : callable
         Returns further vec3 per-particle arrays to permute (the turbulence method's carried vorticity).
+    extra_float : callable, optional
+        Returns further float per-particle arrays to permute (a pressure solver's warm start).
     """
 
     BYTES_PER_PARTICLE = 12 + 4 + 4 + 4
 
-    def __init__(self, state, extra_vec3: Callable[[], list], device):
+    def __init__(self, state, extra_vec3: Callable[[], list], device, extra_float: Callable[[], list] = list):
         self.state = state
         self.extra_vec3 = extra_vec3
+        self.extra_float = extra_float
         self.device = device
         cap = max(state.capacity, 1)
         self.order = wp.zeros(cap, dtype=wp.int32, device=device)
@@ -81,7 +84,7 @@ class ParticleReorder:
         """(vec3, float, int32) arrays that carry particle state from one step to the next."""
         s = self.state
         vec3 = [s.x, s.v_half, s.v_half_prev, s.u, s.accel, s.accel_prev, *self.extra_vec3()]
-        return vec3, [s.rho, s.pressure], [s.ids]
+        return vec3, [s.rho, s.pressure, *self.extra_float()], [s.ids]
 
     def apply(self, count: int) -> None:
         """Permute the first ``count`` entries of every carried array by ``self.order``."""
@@ -106,6 +109,6 @@ class ParticleReorder:
         """Keep the particles with keep[i] != 0 (slot = exclusive prefix sum of keep), in their order."""
         wp.launch(kept_order, dim=count, inputs=[keep, slot, self.order], device=self.device)
         self.apply(kept)
-        if kept < count:  # the freed slots: emission rewrites the state there, but not the carried vorticity
-            for arr in self.extra_vec3():
+        if kept < count:  # the freed slots: emission rewrites the state there, but not the carried vorticity or warm starts
+            for arr in [*self.extra_vec3(), *self.extra_float()]:
                 arr[kept:count].zero_()

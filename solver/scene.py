@@ -218,10 +218,31 @@ class PCISPHSettings:
 
 
 @dataclass(frozen=True)
+class DFSPHSettings:
+    """Divergence-free SPH (Bender & Koschier 2015, 2017): a divergence solve and a constant-density solve per step."""
+
+    max_density_error: float = field(
+        default=0.001, metadata=_doc("target mean compression of the predicted density, a fraction of rho0; 1e-5..0.1")
+    )
+    max_divergence_error: float = field(
+        default=0.001, metadata=_doc("target mean compression rate of the divergence solve, a fraction of rho0 per time step; 1e-5..0.1")
+    )
+    divergence_solve: bool = field(default=True, metadata=_doc("run the divergence-free solve (Algorithm 2 of Bender & Koschier 2017)"))
+    min_iterations: int = field(default=2, metadata=_doc("density-solve iterations always run, >= 1"))
+    max_iterations: int = field(default=100, metadata=_doc("iteration cap of each solve, >= min_iterations"))
+
+    def __post_init__(self):
+        _check(1e-5 <= self.max_density_error <= 0.1, "max_density_error", f"must be in [1e-5, 0.1], got {self.max_density_error}")
+        _check(1e-5 <= self.max_divergence_error <= 0.1, "max_divergence_error", f"must be in [1e-5, 0.1], got {self.max_divergence_error}")
+        _check(self.min_iterations >= 1, "min_iterations", "must be >= 1")
+        _check(self.max_iterations >= self.min_iterations, "max_iterations", "must be >= min_iterations")
+
+
+@dataclass(frozen=True)
 class SolverSettings:
     """Pressure solver and time stepping."""
 
-    method: Literal["wcsph", "pcisph"] = field(default="wcsph", metadata=_doc("pressure solver by name"))
+    method: Literal["wcsph", "pcisph", "dfsph"] = field(default="wcsph", metadata=_doc("pressure solver by name"))
     cfl: float = field(default=0.4, metadata=_doc("Courant number lambda in dt = lambda d / v; (0, 1]"))
     max_dt: float = field(default=2.0e-3, metadata=_doc("largest time step [s]"))
     min_dt: float = field(default=1.0e-7, metadata=_doc("a step below this stops the run as unstable [s]"))
@@ -237,6 +258,7 @@ class SolverSettings:
     )
     wcsph: WCSPHSettings = field(default_factory=WCSPHSettings, metadata=_doc("WCSPH settings"))
     pcisph: PCISPHSettings = field(default_factory=PCISPHSettings, metadata=_doc("PCISPH settings"))
+    dfsph: DFSPHSettings = field(default_factory=DFSPHSettings, metadata=_doc("DFSPH settings"))
 
     def __post_init__(self):
         _check(0 < self.cfl <= 1.0, "cfl", f"must be in (0, 1], got {self.cfl}")

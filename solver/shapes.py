@@ -1,8 +1,8 @@
 """The :class:`Shape` interface, :class:`GeometryError`, input checks and the analytic shapes.
 
 :class:`Box`, :class:`Sphere` and :class:`Cylinder` are solid obstacles; the lattice and
-box-mesh helpers here also serve :class:`solver.walls.DomainWalls`. Use them through
-:mod:`solver.geometry`.
+box-mesh helpers here also serve :class:`turbsph.solver.walls.DomainWalls`. Use them through
+:mod:`turbsph.solver.geometry`.
 """
 
 from __future__ import annotations

@@ -6,11 +6,11 @@
 This module is wiring only. The components, each in its own module:
 
 - :class:`~solver.boundary.Boundary`: wall and obstacle particles, psi_b, the fluid->boundary lists;
-- the pressure solver (:mod:`solver.pressure`): WCSPH or PCISPH, a pass provider owning its scratch;
+- the pressure solver (:mod:`turbsph.solver.pressure`): WCSPH or PCISPH, a pass provider owning its scratch;
 - :class:`~solver.turbulence.method.TurbulenceMethod`: the paper's method, a pass provider;
 - :class:`~solver.graph.GraphRunner`: captured step/frame graphs, their cache and fallback;
 - :class:`~solver.health.HealthCheck`: the detector and its messages;
-- :mod:`solver.checkpoint`: the state as named arrays, and back; :mod:`solver.memory`: the pre-check.
+- :mod:`turbsph.solver.checkpoint`: the state as named arrays, and back; :mod:`turbsph.solver.memory`: the pre-check.
 
 The step is assembled once from the scene (a list of named passes): a term the scene does not use is
 not in the list, so it costs no launch and no memory.
@@ -210,7 +210,9 @@ class Simulation:
         acquires a temporary buffer that a captured graph cannot own), so the captured step only queries.
         """
         neighbors = self._query_neighbors if device_loops else self._neighbors
-        passes = [("time step", self._time_step), ("neighbors", neighbors), ("density", self._density), ("velocity at t", self._extrapolate)]
+        passes = [("time step", self._time_step), ("neighbors", neighbors), ("density", self._density)]
+        passes += self.pressure.density_passes(device_loops)  # DFSPH: its factor and divergence-free solve
+        passes += [("velocity at t", self._extrapolate)]
         passes += self.pressure.passes(device_loops)
         passes += [("kick", self._kick)]
         passes += self.turbulence.passes()
@@ -366,7 +368,8 @@ class Simulation:
     def _ensure_reorder(self) -> ParticleReorder:
         """The one permutation path for cell sorting and outflow compaction (allocated on first need)."""
         if self.reorder is None:
-            self.reorder = self.sources.reorder = ParticleReorder(self.state, self.turbulence.per_particle_arrays, self.device)
+            self.reorder = self.sources.reorder = ParticleReorder(self.state, self.turbulence.per_particle_arrays, self.device,
+                                                                  extra_float=lambda: list(self.pressure.carried_arrays().values()))
         return self.reorder
 
     def sort_particles(self) -> None:

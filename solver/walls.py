@@ -1,6 +1,6 @@
 """The container's walls (:class:`DomainWalls`) and the regular fluid lattice (:func:`fill_box`).
 
-Use them through :mod:`solver.geometry`.
+Use them through :mod:`turbsph.solver.geometry`.
 """
 
 from __future__ import annotations

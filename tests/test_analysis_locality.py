@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from pipelines.analysis import boundary_distance
+from turbsph.pipelines.analysis import boundary_distance
 
 RECORD = {"scene": {
     "domain": {"lo": [0, 0, 0], "hi": [2, 1, 1], "periodic": [], "walls": True, "open_top": True, "open_faces": ["x-"]},

@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from pipelines import validation as v
-from pipelines.bench import accuracy as ba
-from pipelines.errors import CliError
+from turbsph.pipelines import validation as v
+from turbsph.pipelines.bench import accuracy as ba
+from turbsph.pipelines.errors import CliError
 
 RUN_KEYS = {"label", "config", "overrides", "status", "error", "message", "wall_seconds", "cpu_seconds", "steps", "frames", "particles", "metrics", "series"}
 CONFIG_KEYS = {"level", "method", "hermite", "turbulence", "cfl", "support_factor", "group"}

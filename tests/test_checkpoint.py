@@ -29,7 +29,7 @@ FRAMES, EVERY, KILL_AFTER = 12, 3, 7
 
 def _cli_popen(*args) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "pipelines.cli", *map(str, args)],
+        [sys.executable, "-m", "turbsph.pipelines.cli", *map(str, args)],
         cwd=REPO, env=cli_env(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
 
@@ -66,7 +66,7 @@ def killed_and_resumed(tmp_path_factory):
             victim.kill()
     left = {"returncode": victim.returncode, "listed": _frame_files(pvd_entries(pvd)), "checkpoint": json.loads(_meta_text(run))}
     resumed = subprocess.run(
-        [sys.executable, "-m", "pipelines.cli", "run", "--resume", str(run), "--device", "cpu", "--checkpoint-every", str(EVERY)],
+        [sys.executable, "-m", "turbsph.pipelines.cli", "run", "--resume", str(run), "--device", "cpu", "--checkpoint-every", str(EVERY)],
         cwd=REPO, env=cli_env(), stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=180,
     )
     _, ref_err = reference.communicate(timeout=180)
@@ -75,7 +75,7 @@ def killed_and_resumed(tmp_path_factory):
 
 
 def _meta_text(folder: Path) -> str:
-    from solver.checkpoint import read_checkpoint
+    from turbsph.solver.checkpoint import read_checkpoint
 
     return json.dumps(read_checkpoint(folder).meta)
 
@@ -102,7 +102,7 @@ def test_resume_exits_0_and_says_where_it_resumed(killed_and_resumed):
 
 
 def test_resumed_series_is_complete_and_readable(killed_and_resumed):
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
     _, run, _, _ = killed_and_resumed
     entries = pvd_entries(run / "quick.pvd")
@@ -116,13 +116,13 @@ def test_resumed_series_is_complete_and_readable(killed_and_resumed):
         assert np.isfinite(series.arrays(i)["points"]).all()  # every listed file reads
     rows = (run / "timings.csv").read_text().strip().splitlines()
     assert [int(r.split(",")[0]) for r in rows[1:]] == list(range(1, FRAMES + 1)), "timings: frames 1..12 once each"
-    from solver.checkpoint import read_checkpoint
+    from turbsph.solver.checkpoint import read_checkpoint
 
     assert read_checkpoint(run).frame_index == FRAMES, "a checkpoint after the last frame"
 
 
 def test_resumed_frames_equal_the_uninterrupted_run(killed_and_resumed):
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
     ref, run, _, _ = killed_and_resumed
     a, b = read_series(ref / "quick.pvd"), read_series(run / "quick.pvd")
@@ -158,8 +158,8 @@ def _frames_equal(fa, fb) -> bool:
 
 def _continue_from_checkpoint(scene, tmp_path, checkpoint_at: int, frames: int):
     """Frames checkpoint_at+1..frames of an uninterrupted run and of a run restored from a checkpoint file."""
-    from solver.checkpoint import read_checkpoint, restore_simulation, write_checkpoint
-    from solver.simulation import Simulation
+    from turbsph.solver.checkpoint import read_checkpoint, restore_simulation, write_checkpoint
+    from turbsph.solver.simulation import Simulation
 
     a = Simulation(scene, device="cpu")
     ref = []
@@ -180,7 +180,7 @@ def _continue_from_checkpoint(scene, tmp_path, checkpoint_at: int, frames: int):
 
 
 def test_round_trip_with_the_full_turbulence_method(tmp_path):
-    from solver.scene import load_scene
+    from turbsph.solver.scene import load_scene
 
     scene = load_scene(QUICK, ["particles.spacing=0.04", "output.frames=4", *TURBULENCE])
     a, b, ref, got = _continue_from_checkpoint(scene, tmp_path, checkpoint_at=2, frames=4)
@@ -189,6 +189,18 @@ def test_round_trip_with_the_full_turbulence_method(tmp_path):
     for fa, fb in zip(ref, got):
         assert _frames_equal(fa, fb), fa.index
     assert "vorticity_large" in got[-1].point_data
+
+
+def test_round_trip_with_dfsph_keeps_its_warm_start(tmp_path):
+    """DFSPH carries its warm starts between steps: a resumed run is bitwise the uninterrupted one only if they
+    are checkpointed (broken on purpose: left out of the state dict; the frames after the resume differed)."""
+    from turbsph.solver.scene import load_scene
+
+    scene = load_scene(QUICK, ["particles.spacing=0.04", "output.frames=4", "solver.method=dfsph"])
+    a, b, ref, got = _continue_from_checkpoint(scene, tmp_path, checkpoint_at=2, frames=4)
+    assert set(a.pressure.carried_arrays()) == {"stored_density", "stored_divergence"}
+    for fa, fb in zip(ref, got):
+        assert _frames_equal(fa, fb), fa.index
 
 
 EMITTER_SCENE = {
@@ -204,7 +216,7 @@ EMITTER_SCENE = {
 
 @pytest.mark.parametrize("vorticity", [False, True], ids=["plain", "normal-scale vorticity"])
 def test_round_trip_with_emitters_and_outflow(tmp_path, vorticity):
-    from solver.scene import scene_from_dict
+    from turbsph.solver.scene import scene_from_dict
 
     data = json.loads(json.dumps(EMITTER_SCENE))
     if vorticity:  # new particles in slots freed by the outflow must not inherit the carried vorticity left there
@@ -218,8 +230,8 @@ def test_round_trip_with_emitters_and_outflow(tmp_path, vorticity):
 
 
 def test_state_that_does_not_fit_is_refused(tmp_path):
-    from solver.scene import load_scene
-    from solver.simulation import Simulation
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation
 
     coarse = Simulation(load_scene(QUICK, ["particles.spacing=0.04"]), device="cpu")
     data = coarse.state_dict()
@@ -239,9 +251,9 @@ def test_state_that_does_not_fit_is_refused(tmp_path):
 
 @pytest.fixture(scope="module")
 def small_checkpoint(tmp_path_factory):
-    from solver.checkpoint import write_checkpoint
-    from solver.scene import load_scene
-    from solver.simulation import Simulation
+    from turbsph.solver.checkpoint import write_checkpoint
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation
 
     folder = tmp_path_factory.mktemp("ck")
     sim = Simulation(load_scene(QUICK, ["particles.spacing=0.04"]), device="cpu")
@@ -251,7 +263,7 @@ def small_checkpoint(tmp_path_factory):
 
 @pytest.mark.parametrize("damage", ["truncated", "flipped byte", "not a zip", "other npz", "empty"])
 def test_damaged_checkpoint_gives_one_line_error(tmp_path, small_checkpoint, damage):
-    from solver.checkpoint import CheckpointError, read_checkpoint
+    from turbsph.solver.checkpoint import CheckpointError, read_checkpoint
 
     raw = small_checkpoint.read_bytes()
     bad = tmp_path / "checkpoint.npz"
@@ -272,9 +284,9 @@ def test_damaged_checkpoint_gives_one_line_error(tmp_path, small_checkpoint, dam
 
 
 def test_failed_checkpoint_write_keeps_the_old_one(tmp_path, small_checkpoint, monkeypatch):
-    from solver.checkpoint import CheckpointWriteError, read_checkpoint, write_checkpoint
-    from solver.scene import load_scene
-    from solver.simulation import Simulation
+    from turbsph.solver.checkpoint import CheckpointWriteError, read_checkpoint, write_checkpoint
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation
 
     target = tmp_path / "checkpoint.npz"
     target.write_bytes(small_checkpoint.read_bytes())
@@ -298,7 +310,7 @@ def test_failed_checkpoint_write_keeps_the_old_one(tmp_path, small_checkpoint, m
 
 
 def _main(capsys, *argv) -> tuple[int, list[str]]:
-    from pipelines.cli import main
+    from turbsph.pipelines.cli import main
 
     code = main([str(a) for a in argv])
     err = capsys.readouterr().err
@@ -310,7 +322,7 @@ def _main(capsys, *argv) -> tuple[int, list[str]]:
     [
         ((QUICK,), ["takes no SCENE"]),
         (("--set", "solver.cfl=0.2"), ["takes no --set"]),
-        (("--frames", "5"), ["takes no --frames"]),
+        (("--conventional",), ["takes no --conventional"]),
         (("--out", "x"), ["takes no --out"]),
     ],
 )
@@ -351,7 +363,7 @@ def test_resume_of_a_complete_run_does_nothing(tmp_path, capsys):
 @pytest.mark.parametrize("fail_on", ["frame", "checkpoint"])
 def test_disk_full_under_the_cli_exits_4_and_keeps_earlier_frames(tmp_path, capsys, monkeypatch, fail_on):
     """os.replace fails with ENOSPC for frame 3 (or for the checkpoint after frame 2): exit 4, one line, frames 0..2 intact."""
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
     out = tmp_path / "full"
     real_replace = os.replace
@@ -405,7 +417,7 @@ def test_resume_after_a_full_disk_rewrites_both_series_identically(tmp_path, cap
     assert {n: (out / n).read_bytes() for n in names} == before
     for series, first in (("quick", 0), ("quick_kernels", 1)):  # kernels exist from the first step on
         assert [f for _, f in pvd_entries(out / f"{series}.pvd")] == [f"{series}_{i:06d}.vtu" for i in range(first, 5)]
-    from solver.checkpoint import read_checkpoint
+    from turbsph.solver.checkpoint import read_checkpoint
 
     assert read_checkpoint(out).frame_index == 4
 

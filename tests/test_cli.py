@@ -2,7 +2,7 @@
 
 Checks exit codes (see ``pipelines/cli.py``), the one-line ``turbsph: error:``
 messages (never a traceback), and the files of a run. A hypothesis fuzz feeds
-mutated copies of ``sample_scenes/quick.toml`` to ``solver.scene.load_scene``
+mutated copies of ``sample_scenes/quick.toml`` to ``turbsph.solver.scene.load_scene``
 (in-process) and a few of them to the CLI.
 """
 
@@ -52,9 +52,9 @@ def cli_env() -> dict:
 
 
 def run_cli(*args: str | os.PathLike, timeout: float = 180) -> subprocess.CompletedProcess:
-    """``python -m pipelines.cli ARGS`` from the repository root, as a user would run it."""
+    """``python -m turbsph.pipelines.cli ARGS`` from the repository root, as a user would run it."""
     return subprocess.run(
-        [sys.executable, "-m", "pipelines.cli", *map(str, args)],
+        [sys.executable, "-m", "turbsph.pipelines.cli", *map(str, args)],
         cwd=REPO, env=cli_env(), stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=timeout,
     )
 
@@ -323,7 +323,7 @@ def test_absurd_spacing_gives_one_line_not_a_traceback(tmp_path):
 
 
 def test_unstable_run_exits_3_and_keeps_the_good_frames(tmp_path):
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
     out = tmp_path / "blowup"
     proc = run_cli("run", QUICK, "--out", out, "--frames", "12", "--device", "cpu", *UNSTABLE_SETTINGS)
@@ -362,7 +362,7 @@ def test_tty_progress_line_is_ended_before_the_error(tmp_path):
 
     master, slave = pty.openpty()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pipelines.cli", "run", str(QUICK), "--out", str(tmp_path / "tty"), "--frames", "12", "--device", "cpu", *UNSTABLE_SETTINGS],
+        [sys.executable, "-m", "turbsph.pipelines.cli", "run", str(QUICK), "--out", str(tmp_path / "tty"), "--frames", "12", "--device", "cpu", *UNSTABLE_SETTINGS],
         cwd=REPO, env=cli_env(), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=slave,
     )
     os.close(slave)
@@ -397,7 +397,7 @@ def test_interrupt_exits_130_and_keeps_the_frames(tmp_path):
 
     out = tmp_path / "interrupted"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pipelines.cli", "run", str(QUICK), "--out", str(out), "--frames", "500", "--device", "cpu"],
+        [sys.executable, "-m", "turbsph.pipelines.cli", "run", str(QUICK), "--out", str(out), "--frames", "500", "--device", "cpu"],
         cwd=REPO, env=cli_env(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     seen = []
@@ -548,7 +548,7 @@ def fuzz_dir(tmp_path_factory):
 
 
 def _load_or_scene_error(path: Path):
-    from solver.scene import Scene, SceneError, load_scene
+    from turbsph.solver.scene import Scene, SceneError, load_scene
 
     try:
         scene = load_scene(path)
@@ -621,7 +621,7 @@ def test_fuzz_cli_never_prints_a_traceback(fuzz_dir, mutation):
 # --------------------------------------------------------------------------- loader bugs found by fuzzing
 
 def test_scene_loader_huge_integer_for_a_number(tmp_path):
-    from solver.scene import SceneError, load_scene
+    from turbsph.solver.scene import SceneError, load_scene
 
     scene = scene_with(tmp_path, set_key(QUICK_TEXT, "particles", "spacing", "1" + "0" * 400))
     with pytest.raises(SceneError):
@@ -629,7 +629,7 @@ def test_scene_loader_huge_integer_for_a_number(tmp_path):
 
 
 def test_scene_loader_overlong_mesh_file_name(tmp_path):
-    from solver.scene import SceneError, load_scene
+    from turbsph.solver.scene import SceneError, load_scene
 
     scene = scene_with(tmp_path, QUICK_TEXT + MESH_OBSTACLE.replace("nope.obj", "a" * 5000 + ".obj"))
     with pytest.raises(SceneError):
@@ -637,7 +637,7 @@ def test_scene_loader_overlong_mesh_file_name(tmp_path):
 
 
 def test_scene_loader_subnormal_spacing_with_periodic_axis(tmp_path):
-    from solver.scene import SceneError, load_scene
+    from turbsph.solver.scene import SceneError, load_scene
 
     text = set_key(QUICK_TEXT, "particles", "spacing", "1e-320")
     text = text.replace("[domain]\n", '[domain]\nperiodic = ["z"]\n', 1)

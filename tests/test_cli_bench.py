@@ -69,7 +69,7 @@ def test_bench_long_run_records_every_frame(tmp_path):
     assert r["outcome"] == "completed" and r["steps"] >= 40
     assert len(r["records"]) == r["frames"] + 1 and r["records"][0]["steps"] == 0
     assert all(rec["kinetic_energy"] >= 0 and rec["particles"] == 3360 for rec in r["records"])
-    from solver.scene import load_scene
+    from turbsph.solver.scene import load_scene
 
     domain = load_scene(QUICK).domain
     for rec in r["records"]:  # the largest compression is located: a particle id and a position in the tank
@@ -97,7 +97,7 @@ def test_bench_speed_exits_3_when_a_size_fails(tmp_path):
 def test_bench_frames_times_the_table1_pair(tmp_path):
     """``bench frames --variants conventional,method``: one JSON line per variant and the Table 1 row beside the paper's.
     Broken on purpose: dropping the conventional overrides (both runs with the method) made this fail."""
-    from solver.scene import CONVENTIONAL_OVERRIDES
+    from turbsph.solver.scene import CONVENTIONAL_OVERRIDES
 
     out = tmp_path / "frames.jsonl"
     proc = run_cli("bench", "frames", QUICK, "--device", "cpu", "--variants", "conventional,method", "--frames", "1", "--warmup", "0",
@@ -111,7 +111,7 @@ def test_bench_frames_times_the_table1_pair(tmp_path):
 
 
 def _bench_parsers() -> dict:
-    from pipelines.cli import build_parser
+    from turbsph.pipelines.cli import build_parser
 
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     bench = sub.choices["bench"]
@@ -121,7 +121,7 @@ def _bench_parsers() -> dict:
 def test_every_bench_option_has_help():
     """Every option and argument of every ``turbsph bench`` subcommand says what it is.
     Broken on purpose: removing the help of ``bench poisson --repeats`` made this fail."""
-    from pipelines.bench import COMMANDS
+    from turbsph.pipelines.bench import COMMANDS
 
     parsers = _bench_parsers()
     assert set(parsers) == set(COMMANDS)
@@ -133,7 +133,7 @@ def test_every_bench_option_has_help():
 def test_bench_runs_outside_the_repository_without_warp_noise(tmp_path):
     """From a folder without sample_scenes/, the default scene resolves to the installed one; Warp prints no banner.
     Broken on purpose: ``scene_argument`` without the installed fallback made this fail ("scene file not found")."""
-    proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "bench", "poisson", "--device", "cpu", "--sizes", "3k", "--repeats", "1"],
+    proc = subprocess.run([sys.executable, "-m", "turbsph.pipelines.cli", "bench", "poisson", "--device", "cpu", "--sizes", "3k", "--repeats", "1"],
                           cwd=tmp_path, env=cli_env(), stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "| 3,000 |" in proc.stdout

@@ -1,7 +1,7 @@
 """A series written by ``turbsph run`` opens in every reader a user would use.
 
 One CLI run of ``sample_scenes/quick.toml`` (2 frames), then: VTK's XML reader
-frame by frame, pyvista's PVD reader, ``vtk_io.read_series``, ParaView's
+frame by frame, pyvista's PVD reader, ``turbsph.vtk_io.read_series``, ParaView's
 pvpython, and a headless pvbatch screenshot under Xvfb.
 """
 
@@ -93,7 +93,7 @@ def test_pyvista_pvd_reader(run):
 
 
 def test_vtk_io_read_series(run):
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
     out, pvd, n = run
     for source in (pvd, out):  # the .pvd, or the folder holding it

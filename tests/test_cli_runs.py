@@ -54,7 +54,7 @@ def _start(out: Path, *extra: str, ignore_sigint: bool = False) -> subprocess.Po
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     return subprocess.Popen(
-        [sys.executable, "-m", "pipelines.cli", "run", str(QUICK), "--out", str(out), "--frames", "500", *CPU, *extra],
+        [sys.executable, "-m", "turbsph.pipelines.cli", "run", str(QUICK), "--out", str(out), "--frames", "500", *CPU, *extra],
         cwd=REPO, env=cli_env(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=preexec if ignore_sigint else None,
     )

@@ -1,4 +1,4 @@
-"""The CLI's module structure: one error class in ``pipelines.errors``, no import circle, one command table."""
+"""The CLI's module structure: one error class in ``turbsph.pipelines.errors``, no import circle, one command table."""
 
 from __future__ import annotations
 
@@ -12,21 +12,21 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_figure_verbs_do_not_import_the_cli():
-    """``pipelines.figure_cli`` takes CliError from ``pipelines.errors``, not from ``pipelines.cli`` (no circle).
+    """``turbsph.pipelines.figure_cli`` takes CliError from ``turbsph.pipelines.errors``, not from ``turbsph.pipelines.cli`` (no circle).
 
     Broken on purpose (``import pipelines.cli`` added to figure_cli): fails.
     """
-    code = "import sys, pipelines.figure_cli; sys.exit(1 if 'pipelines.cli' in sys.modules else 0)"
+    code = "import sys, pipelines.figure_cli; sys.exit(1 if 'turbsph.pipelines.cli' in sys.modules else 0)"
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, "pipelines.figure_cli imports pipelines.cli" + proc.stderr
+    assert proc.returncode == 0, "turbsph.pipelines.figure_cli imports pipelines.cli" + proc.stderr
 
 
 def test_one_error_class_and_the_exit_codes():
-    """Both modules raise the one ``pipelines.errors.CliError``; the exit codes are the README's.
+    """Both modules raise the one ``turbsph.pipelines.errors.CliError``; the exit codes are the README's.
 
     Broken on purpose (a second ``class CliError`` in figure_cli): fails.
     """
-    from pipelines import cli, errors, figure_cli
+    from turbsph.pipelines import cli, errors, figure_cli
 
     assert cli.CliError is errors.CliError is figure_cli.CliError
     assert (errors.EXIT_OK, errors.EXIT_INTERNAL, errors.EXIT_BAD_INPUT, errors.EXIT_UNSTABLE, errors.EXIT_OUTPUT,
@@ -39,7 +39,7 @@ def test_every_subcommand_comes_from_the_command_table():
 
     Broken on purpose (``figure`` registered outside the table): fails.
     """
-    from pipelines import cli
+    from turbsph.pipelines import cli
 
     parser = cli.build_parser()
     verbs = next(a for a in parser._actions if a.dest == "command").choices
@@ -50,8 +50,8 @@ def test_every_subcommand_comes_from_the_command_table():
 
 
 def test_figure_error_under_python_m_is_one_line():
-    """``python -m pipelines.cli figure ...`` (cli is ``__main__``) still catches the verb's CliError: exit 2, one line."""
-    proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "figure", "figure5", "no_such_run"], cwd=REPO,
+    """``python -m turbsph.pipelines.cli figure ...`` (cli is ``__main__``) still catches the verb's CliError: exit 2, one line."""
+    proc = subprocess.run([sys.executable, "-m", "turbsph.pipelines.cli", "figure", "figure5", "no_such_run"], cwd=REPO,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr == "turbsph: error: no_such_run: no such run folder\n"

@@ -12,12 +12,12 @@ import pytest
 import warp as wp
 
 from paths import SCENES
-from solver.advection import FLAG_BAD_PARTICLE, FLAG_OUTSIDE
-from solver.cell_grid import CellGrid
-from solver.memory import per_particle_bytes
-from solver.scene import load_scene
-from solver.simulation import Simulation, SimulationError
-from solver.turbulence.instant_kernels import InstantKernels
+from turbsph.solver.advection import FLAG_BAD_PARTICLE, FLAG_OUTSIDE
+from turbsph.solver.cell_grid import CellGrid
+from turbsph.solver.memory import per_particle_bytes
+from turbsph.solver.scene import load_scene
+from turbsph.solver.simulation import Simulation, SimulationError
+from turbsph.solver.turbulence.instant_kernels import InstantKernels
 
 CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
 METHOD = ["turbulence.hermite=true", "turbulence.large.k=1", "turbulence.normal.k=1", "turbulence.small.k=0.05"]
@@ -65,7 +65,7 @@ def _per_particle_arrays(root, capacity: int) -> int:
             stack.extend(obj)
         elif isinstance(obj, dict):
             stack.extend(obj.values())
-        elif hasattr(obj, "__dict__") and type(obj).__module__.startswith("solver"):
+        elif hasattr(obj, "__dict__") and type(obj).__module__.startswith("turbsph.solver"):
             stack.extend(vars(obj).values())
         elif hasattr(obj, "_cls") or type(obj).__name__ in ("NeighborList", "ScaleState"):  # Warp structs
             stack.extend(getattr(obj, name) for name in dir(obj) if not name.startswith("_") and not callable(getattr(obj, name)))
@@ -78,9 +78,10 @@ def _per_particle_arrays(root, capacity: int) -> int:
         ("quick.toml", ["solver.method=pcisph", *CONVENTIONAL]),
         ("quick.toml", ["solver.method=wcsph", *CONVENTIONAL, "solver.particle_shifting=0.05"]),
         ("quick.toml", ["solver.method=pcisph", *METHOD]),
+        ("quick.toml", ["solver.method=dfsph", *CONVENTIONAL]),
         ("stream.toml", ["particles.spacing=0.04"]),
     ],
-    ids=["pcisph", "wcsph+shifting", "pcisph+method", "stream"],
+    ids=["pcisph", "wcsph+shifting", "pcisph+method", "dfsph", "stream"],
 )
 def test_memory_estimate_is_the_sum_of_what_the_components_allocate(scene_file, overrides):
     """Broken on purpose: PCISPH's scratch counted as 28 B instead of 40 (both PCISPH cases failed by 12 B per slot)."""

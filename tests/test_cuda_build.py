@@ -10,20 +10,22 @@ import pytest
 import warp as wp
 
 MODULES = [
-    "solver.cell_grid",
-    "solver.neighbors",
-    "solver.density",
-    "solver.forces",
-    "solver.advection",
-    "solver.pressure.wcsph",
-    "solver.pressure.pcisph",
-    "solver.emitter",
-    "solver.reorder",
-    "solver.reductions",
-    "solver.turbulence.hermite",
-    "solver.turbulence.vorticity",
-    "solver.turbulence.instant_kernels",
-    "solver.turbulence.poisson_disk",
+    "turbsph.solver.cell_grid",
+    "turbsph.solver.neighbors",
+    "turbsph.solver.density",
+    "turbsph.solver.forces",
+    "turbsph.solver.advection",
+    "turbsph.solver.pressure.wcsph",
+    "turbsph.solver.pressure.pcisph",
+    "turbsph.solver.pressure.dfsph",
+    "turbsph.solver.emitter",
+    "turbsph.solver.reorder",
+    "turbsph.solver.reductions",
+    "turbsph.solver.turbulence.hermite",
+    "turbsph.solver.turbulence.vorticity",
+    "turbsph.solver.turbulence.ssv",
+    "turbsph.solver.turbulence.instant_kernels",
+    "turbsph.solver.turbulence.poisson_disk",
 ]
 
 
@@ -32,7 +34,7 @@ def test_every_module_with_kernels_is_listed():
 
     root = Path(__file__).resolve().parent.parent
     with_kernels = {
-        ".".join(p.relative_to(root).with_suffix("").parts) for p in (root / "solver").rglob("*.py") if "@wp.kernel" in p.read_text()
+        "turbsph." + ".".join(p.relative_to(root).with_suffix("").parts) for p in (root / "solver").rglob("*.py") if "@wp.kernel" in p.read_text()
     }
     assert with_kernels == set(MODULES)
 
@@ -43,6 +45,23 @@ def test_module_compiles_for_sm90(name, tmp_path):
     importlib.import_module(name)
     try:
         wp.compile_aot_module(name, arch=90, module_dir=str(tmp_path))
+    except Exception as err:  # no NVRTC in this Warp build
+        if "nvrtc" in str(err).lower() or "not available" in str(err).lower():
+            pytest.skip(f"Warp cannot compile CUDA here: {err}")
+        raise
+    assert any(p.name.endswith(".cubin") or p.name.endswith(".ptx") for p in tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("factory", ["vorticity_walk", "evolve_walk", "confine_walk"])
+def test_generated_walks_compile_for_sm90_with_every_term_on(factory, tmp_path):
+    """The fused walks are kernel factories (one module per configuration): the all-on variant compiles for sm_90."""
+    from turbsph.solver.turbulence import vorticity
+
+    wp.init()
+    flags = {"vorticity_walk": 3, "evolve_walk": 4, "confine_walk": 3}[factory]
+    kernel = getattr(vorticity, factory)(*([True] * flags))
+    try:
+        wp.compile_aot_module(kernel.module, arch=90, module_dir=str(tmp_path))
     except Exception as err:  # no NVRTC in this Warp build
         if "nvrtc" in str(err).lower() or "not available" in str(err).lower():
             pytest.skip(f"Warp cannot compile CUDA here: {err}")

@@ -29,7 +29,7 @@ METHOD_SETTINGS = ["turbulence.large.k=1", "turbulence.normal.k=1", "turbulence.
 
 
 def _simulate(out: Path, settings: list[str]) -> None:
-    command = [sys.executable, "-m", "pipelines.cli", "run", str(QUICK), "--out", str(out), "--frames", str(FRAMES),
+    command = [sys.executable, "-m", "turbsph.pipelines.cli", "run", str(QUICK), "--out", str(out), "--frames", str(FRAMES),
                "--device", "cpu", "--quiet", "--set", "output.frame_rate=25"]
     for setting in settings:
         command += ["--set", setting]
@@ -53,8 +53,8 @@ def runs(tmp_path_factory):
 
 def parse(argv: list[str]):
     """Parse a command line with the project's parser class and the figure verbs (as pipelines.cli will)."""
-    from pipelines.cli import _Parser
-    from pipelines.figure_cli import add_figure_commands
+    from turbsph.pipelines.cli import _Parser
+    from turbsph.pipelines.figure_cli import add_figure_commands
 
     parser = _Parser(prog="turbsph")
     add_figure_commands(parser.add_subparsers(dest="command", parser_class=_Parser))
@@ -65,7 +65,7 @@ def figure_from_cli(argv: list[str]):
     """(FigureResult, saved PNG as an array) for a ``figure`` command line, built and saved the CLI's way."""
     from matplotlib.image import imread
 
-    from pipelines.figure_cli import build_figure, figure_output
+    from turbsph.pipelines.figure_cli import build_figure, figure_output
 
     args = parse(argv)
     result = build_figure(args)
@@ -163,7 +163,7 @@ def check_not_blank(image: np.ndarray, *, minimum: float = 0.01) -> None:
 def test_panel_projection_is_the_renderers_world_to_display():
     import pyvista
 
-    from pipelines import figures
+    from turbsph.pipelines import figures
 
     view = figures.view_orbit(((0, 0, 0), (1.0, 0.5, 0.3)), azimuth=-30, elevation=25, aspect=1.5)
     points = np.array([[0.1, 0.1, 0.1], [0.9, 0.4, 0.2], [0.5, 0.25, 0.15]])
@@ -185,7 +185,7 @@ def test_panel_projection_is_the_renderers_world_to_display():
 
 
 def test_water_surface_wraps_a_block_of_particles():
-    from pipelines import figures
+    from turbsph.pipelines import figures
 
     d = 0.02
     grid = np.stack(np.meshgrid(*(np.arange(10) * d + d / 2,) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
@@ -204,10 +204,10 @@ def test_water_surface_wraps_a_block_of_particles():
 
 
 def test_figure5_rows_share_a_range_and_red_is_the_largest_vorticity(runs, tmp_path):
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
-    from pipelines.analysis import series_path
-    from pipelines.figures import point_size_for, shared_range
+    from turbsph.pipelines.analysis import series_path
+    from turbsph.pipelines.figures import point_size_for, shared_range
 
     out = tmp_path / "fig5.png"
     result, png, written = figure_from_cli(["figure", "figure5", str(runs["method"]), "--frames", "1,2,3", "--out", str(out), "--pdf"])
@@ -233,8 +233,8 @@ def test_figure5_rows_share_a_range_and_red_is_the_largest_vorticity(runs, tmp_p
 
 
 def test_figure3_speed_side_by_side(runs, tmp_path):
-    from pipelines.analysis import read_run
-    from pipelines.figures import point_size_for, shared_range
+    from turbsph.pipelines.analysis import read_run
+    from turbsph.pipelines.figures import point_size_for, shared_range
 
     result, png, _ = figure_from_cli(["figure", "figure3", str(runs["conventional"]), str(runs["method"]), "--frames", "2,3",
                                       "--out", str(tmp_path / "fig3.png"), "--panel-size", "300x200"])
@@ -252,8 +252,8 @@ def test_figure3_speed_side_by_side(runs, tmp_path):
 
 
 def test_figure4_kernels_over_particles(runs, tmp_path):
-    from pipelines.analysis import read_run
-    from pipelines.figures import pixels_per_metre, point_size_for
+    from turbsph.pipelines.analysis import read_run
+    from turbsph.pipelines.figures import pixels_per_metre, point_size_for
 
     result, png, _ = figure_from_cli(["figure", "figure4", str(runs["method"]), "--frames", "3", "--out", str(tmp_path / "fig4.png")])
     particles, kernels = read_run(runs["method"]).arrays(3), read_run(runs["method"], kernels=True)
@@ -278,7 +278,7 @@ def test_figure4_kernels_over_particles(runs, tmp_path):
 
 
 def test_figure7_surfaces_cover_the_particles_and_magnify(runs, tmp_path):
-    from pipelines.analysis import read_run
+    from turbsph.pipelines.analysis import read_run
 
     result, png, _ = figure_from_cli(["figure", "figure7", str(runs["conventional"]), str(runs["method"]), "--frames", "1,3",
                                       "--out", str(tmp_path / "fig7.png"), "--panel-size", "300x200"])
@@ -300,8 +300,8 @@ def test_figure7_surfaces_cover_the_particles_and_magnify(runs, tmp_path):
 def test_figure8_draws_obstacles_and_emitters_from_three_angles(runs):
     import pyvista
 
-    from pipelines.analysis import domain_bounds, read_run, run_record
-    from pipelines.figures import figure8
+    from turbsph.pipelines.analysis import domain_bounds, read_run, run_record
+    from turbsph.pipelines.figures import figure8
 
     domain = domain_bounds(run_record(runs["method"]))
     obstacle = pyvista.Sphere(radius=0.05, center=(0.65, 0.06, 0.12))
@@ -311,7 +311,7 @@ def test_figure8_draws_obstacles_and_emitters_from_three_angles(runs):
     assert len(result.panels) == 2 and all(len(row) == 3 for row in result.panels)
     views = [p.view for p in result.panels[0]]
     assert len({v.position for v in views}) == 3, "three camera angles"
-    from pipelines.figures import pixels_per_metre
+    from turbsph.pipelines.figures import pixels_per_metre
 
     frames = [read_run(runs[name]).arrays(i) for name in ("conventional", "method") for i in (1, 2, 3)]
     checked = {"obstacle": 0, "emitter": 0}
@@ -341,8 +341,8 @@ def test_figure8_draws_obstacles_and_emitters_from_three_angles(runs):
 def test_analyze_writes_energy_enstrophy_histograms(runs, tmp_path):
     from matplotlib.image import imread
 
-    from pipelines.analysis import read_run
-    from pipelines.figure_cli import run_figure_command
+    from turbsph.pipelines.analysis import read_run
+    from turbsph.pipelines.figure_cli import run_figure_command
 
     out = tmp_path / "analysis"
     assert run_figure_command(parse(["analyze", str(runs["conventional"]), str(runs["method"]), "--out", str(out)])) == 0
@@ -371,8 +371,8 @@ def test_analyze_writes_energy_enstrophy_histograms(runs, tmp_path):
 
 
 def test_table1_from_timing_records(runs, tmp_path):
-    from pipelines.figure_cli import run_figure_command
-    from pipelines.table1 import table1_markdown, table1_row
+    from turbsph.pipelines.figure_cli import run_figure_command
+    from turbsph.pipelines.table1 import table1_markdown, table1_row
 
     out = tmp_path / "t" / "table1.md"
     assert run_figure_command(parse(["figure", "table1", str(runs["method"]), str(runs["conventional"]), "--out", str(out)])) == 0
@@ -402,8 +402,8 @@ def test_table1_from_timing_records(runs, tmp_path):
 
 
 def test_cli_errors_are_one_line_bad_input(runs, tmp_path):
-    from pipelines.cli import CliError
-    from pipelines.figure_cli import run_figure_command
+    from turbsph.pipelines.cli import CliError
+    from turbsph.pipelines.figure_cli import run_figure_command
 
     cases = [
         (["figure", "figure5", str(runs["conventional"]), "--frames", "1"], "no vorticity fields"),
@@ -433,15 +433,15 @@ def test_default_frames_are_the_papers_scaled_to_the_run(runs, capsys):
 
     Broken on purpose (``_default_frames`` returning the paper's frames unscaled): figure5 failed with "no frame 87".
     """
-    from pipelines.figure_cli import _default_frames
-    from pipelines.figures import default_frames
+    from turbsph.pipelines.figure_cli import _default_frames
+    from turbsph.pipelines.figures import default_frames
 
     assert default_frames("figure5", 150) == ([74, 99, 125, 150], True)
     assert default_frames("figure5", 200) == ([87, 117, 147, 177], False)
     assert default_frames("figure7", 150) == ([50, 100, 150], False)
     assert default_frames("figure3", 150) == ([110, 150], True)
     args = parse(["figure", "figure5", str(runs["method"])])
-    from pipelines import analysis
+    from turbsph.pipelines import analysis
 
     frames = _default_frames("figure5", [analysis.read_run(runs["method"])])
     assert frames == list(range(1, FRAMES + 1)) and max(frames) == FRAMES, frames
@@ -449,7 +449,7 @@ def test_default_frames_are_the_papers_scaled_to_the_run(runs, capsys):
 
 
 def _cli_has_figure_verbs() -> bool:
-    from pipelines.cli import build_parser
+    from turbsph.pipelines.cli import build_parser
 
     try:
         build_parser().parse_args(["figure", "--help"])
@@ -461,18 +461,18 @@ def _cli_has_figure_verbs() -> bool:
 
 
 def test_turbsph_figure_command_line(runs, tmp_path):
-    """``python -m pipelines.cli figure ...`` as a user runs it (once pipelines.cli registers the verbs)."""
+    """``python -m turbsph.pipelines.cli figure ...`` as a user runs it (once pipelines.cli registers the verbs)."""
     if not _cli_has_figure_verbs():
-        pytest.skip("pipelines.cli does not register the figure verbs yet (add_figure_commands)")
+        pytest.skip("turbsph.pipelines.cli does not register the figure verbs yet (add_figure_commands)")
     from matplotlib.image import imread
 
     out = tmp_path / "cli_fig5.png"
-    proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "figure", "figure5", str(runs["method"]), "--frames", "3",
+    proc = subprocess.run([sys.executable, "-m", "turbsph.pipelines.cli", "figure", "figure5", str(runs["method"]), "--frames", "3",
                            "--out", str(out), "--panel-size", "240x160"], cwd=tmp_path, env=cli_env(), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip().splitlines() == [str(out)]
     check_not_blank((imread(out)[:, :, :3] * 255).astype(np.uint8))
-    proc = subprocess.run([sys.executable, "-m", "pipelines.cli", "figure", "figure5", str(runs["conventional"])], cwd=tmp_path,
+    proc = subprocess.run([sys.executable, "-m", "turbsph.pipelines.cli", "figure", "figure5", str(runs["conventional"])], cwd=tmp_path,
                           env=cli_env(), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "no vorticity fields" in proc.stderr, proc.stderr
 

@@ -27,8 +27,8 @@ if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
 from devices import DEVICE  # noqa: E402
-from solver.scene import load_scene  # noqa: E402
-from solver.simulation import Simulation  # noqa: E402
+from turbsph.solver.scene import load_scene  # noqa: E402
+from turbsph.solver.simulation import Simulation  # noqa: E402
 from paths import SCENES  # noqa: E402
 
 RECORD = HERE / "data" / "frame_hashes.json"

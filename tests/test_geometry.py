@@ -9,7 +9,7 @@ import meshio
 import numpy as np
 import pytest
 
-from solver.geometry import (
+from turbsph.solver.geometry import (
     Box,
     Cylinder,
     DomainWalls,
@@ -19,7 +19,7 @@ from solver.geometry import (
     box_lattice_shape,
     fill_box,
 )
-from solver.point_sets import pairs_within, thin_mask
+from turbsph.solver.point_sets import pairs_within, thin_mask
 
 # ---------------------------------------------------------------------------
 # helpers (brute force, independent of the module's cell hash)
@@ -505,7 +505,7 @@ def test_thin_mask_is_greedy_and_maximal():
 
 
 def test_public_names_import_from_solver_geometry():
-    from solver import geometry
+    from turbsph.solver import geometry
 
     used = ["Box", "Sphere", "Cylinder", "TriangleMesh", "DomainWalls", "fill_box", "box_lattice_shape", "GeometryError", "Shape"]
     assert set(used) <= set(geometry.__all__)

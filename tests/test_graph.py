@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import warp as wp
 
-from solver.scene import load_scene
-from solver.simulation import Simulation, SimulationError
+from turbsph.solver.scene import load_scene
+from turbsph.solver.simulation import Simulation, SimulationError
 from devices import DEVICE
 from paths import SCENES
 

@@ -7,9 +7,9 @@ import pytest
 import warp as wp
 from devices import DEVICE
 
-from solver.kernels import cubic_grad_w, cubic_grad_w_np, cubic_w, cubic_w_np, lattice_offsets
-from solver.model import SphParams
-from solver.neighbors import NeighborSearch
+from turbsph.solver.kernels import cubic_grad_w, cubic_grad_w_np, cubic_w, cubic_w_np, lattice_offsets
+from turbsph.solver.model import SphParams
+from turbsph.solver.neighbors import NeighborSearch
 
 wp.init()
 
@@ -108,7 +108,7 @@ def test_neighbors_outside_the_grid_box_and_at_twice_the_radius(radius_factor, c
     """Points past the box (clamped into its edge cells) are still found, also by a query at 2x the grid's
     radius on the shared grid (the SSV filter's h_e = 2H walk), with finer cells, and with a grid
     coarsened to at most 50 cells."""
-    from solver.cell_grid import CellGrid
+    from turbsph.solver.cell_grid import CellGrid
 
     rng = np.random.default_rng(5)
     lo, hi = np.zeros(3), np.array([0.5, 0.4, 0.3])
@@ -134,7 +134,7 @@ def test_neighbors_outside_the_grid_box_and_at_twice_the_radius(radius_factor, c
 
 def test_grid_sorts_points_by_cell_and_every_point_once():
     """The grid's sorted ids are a permutation, in non-decreasing cell order (x fastest), stable within a cell."""
-    from solver.cell_grid import CellGrid
+    from turbsph.solver.cell_grid import CellGrid
 
     rng = np.random.default_rng(7)
     lo, hi = np.zeros(3), np.array([0.4, 0.3, 0.2])

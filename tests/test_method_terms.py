@@ -11,9 +11,9 @@ import pytest
 import warp as wp
 
 from paths import SCENES
-from solver.scene import load_scene
-from solver.simulation import Simulation
-from solver.turbulence.hermite import velocity_at_t
+from turbsph.solver.scene import load_scene
+from turbsph.solver.simulation import Simulation
+from turbsph.solver.turbulence.hermite import velocity_at_t
 
 BLOCK = ["gravity=[0,0,0]", "particles.spacing=0.04", "domain.walls=false", "domain.hi=[1.0,1.0,1.0]",
          "fluid_blocks.0.lo=[0.1,0.1,0.1]", "fluid_blocks.0.hi=[0.9,0.9,0.9]", "turbulence.epsilon=0.1"]

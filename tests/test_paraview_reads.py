@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from xvfb import paraview_env
 
-from solver.frame import Frame
-from vtk_io import FrameWriter
+from turbsph.solver.frame import Frame
+from turbsph.vtk_io import FrameWriter
 
 PVPYTHON = shutil.which("pvpython")
 

@@ -28,8 +28,8 @@ needs_paraview = pytest.mark.skipif(PVBATCH is None or XVFB is None, reason="pvb
 
 
 def script_path() -> Path:
-    """Where a user finds the script: next to the installed ``pipelines.paraview`` package."""
-    proc = subprocess.run([sys.executable, "-c", "import pipelines.paraview, os; print(os.path.dirname(pipelines.paraview.__file__))"],
+    """Where a user finds the script: next to the installed ``turbsph.pipelines.paraview`` package."""
+    proc = subprocess.run([sys.executable, "-c", "import pipelines.paraview, os; print(os.path.dirname(turbsph.pipelines.paraview.__file__))"],
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     return Path(proc.stdout.strip()) / "open_series.py"
@@ -76,7 +76,7 @@ def test_the_script_ships_in_the_package():
 def test_pvbatch_screenshot_and_state(run, tmp_path, xvfb):
     from matplotlib.image import imread
 
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
     png, state = tmp_path / "below.png", tmp_path / "below.pvsm"
     proc = subprocess.run([PVBATCH, str(script_path()), str(run / "quick.pvd"), "--screenshot", str(png), "--state", str(state),

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from solver.turbulence.poisson_disk import PoissonDiskSampler
+from turbsph.solver.turbulence.poisson_disk import PoissonDiskSampler
 
 from devices import DEVICE
 SPACING = 0.02  # particle lattice spacing

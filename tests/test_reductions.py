@@ -5,7 +5,7 @@ import pytest
 import warp as wp
 from devices import DEVICE
 
-from solver.reductions import Reducer, compression_partials, fold_partials, length_partials, reduction_threads
+from turbsph.solver.reductions import Reducer, compression_partials, fold_partials, length_partials, reduction_threads
 
 wp.init()
 

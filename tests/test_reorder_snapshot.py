@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from solver.frame import Frame, PendingFrame
-from solver.scene import load_scene
-from solver.simulation import Simulation
-from vtk_io import FrameWriteError, FrameWriter
-from vtk_io.reader import grid_arrays, read_vtu
+from turbsph.solver.frame import Frame, PendingFrame
+from turbsph.solver.scene import load_scene
+from turbsph.solver.simulation import Simulation
+from turbsph.vtk_io import FrameWriteError, FrameWriter
+from turbsph.vtk_io.reader import grid_arrays, read_vtu
 from devices import DEVICE
 from paths import SCENES
 
@@ -115,7 +115,7 @@ def test_a_dropped_snapshot_gives_its_staging_back():
 
 
 def test_a_non_finite_snapshot_is_described_from_its_own_copy():
-    from solver.simulation import SimulationError
+    from turbsph.solver.simulation import SimulationError
 
     sim = Simulation(load_scene(SCENES / "quick.toml", ["output.frames=2"]), device=DEVICE)
     sim.advance_frame()

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from solver.emitter import disk_lattice, emission_rate, emitted_by
-from solver.scene import CONVENTIONAL_OVERRIDES, load_scene
-from solver.simulation import Simulation
+from turbsph.solver.emitter import disk_lattice, emission_rate, emitted_by
+from turbsph.solver.scene import CONVENTIONAL_OVERRIDES, load_scene
+from turbsph.solver.simulation import Simulation
 from paths import SCENES
 
 FIGURE_FRAMES = {"stream": [50, 77, 87, 100, 103, 117, 147, 150, 177], "dam_break": [50, 100, 150], "dam_break_sphere": [50, 100, 150]}
@@ -75,7 +75,7 @@ def _cli_run(tmp_path, scene, *overrides):
 
     repo = SCENES.parent
     out = tmp_path / scene
-    cmd = [sys.executable, "-m", "pipelines.cli", "run", str(SCENES / f"{scene}.toml"), "--out", str(out), "--device", "cpu", "--quiet"]
+    cmd = [sys.executable, "-m", "turbsph.pipelines.cli", "run", str(SCENES / f"{scene}.toml"), "--out", str(out), "--device", "cpu", "--quiet"]
     for o in overrides:
         cmd += ["--set", o]
     proc = subprocess.run(cmd, cwd=repo, env={"PYTHONPATH": str(repo), "PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=900)
@@ -86,7 +86,7 @@ def _cli_run(tmp_path, scene, *overrides):
 def test_scene_runs_to_its_last_figure_frame_at_reduced_resolution(tmp_path, scene, spacing):
     import json
 
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
     last = max(FIGURE_FRAMES[scene])
     proc, out = _cli_run(tmp_path, scene, f"particles.spacing={spacing}", f"output.frames={last}")

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from solver.scene import SceneError, load_scene
-from solver.simulation import Simulation
+from turbsph.solver.scene import SceneError, load_scene
+from turbsph.solver.simulation import Simulation
 from paths import SCENES
 
 
@@ -104,16 +104,16 @@ def test_sample_scenes_load(name):
 
 
 def test_scene_format_doc_is_current():
-    from pipelines.scene_docs import render
+    from turbsph.pipelines.scene_docs import render
 
     doc = (SCENES.parent / "docs" / "scene_format.md").read_text()
-    assert doc == render(), "regenerate: python -m pipelines.scene_docs > docs/scene_format.md"
+    assert doc == render(), "regenerate: python -m turbsph.pipelines.scene_docs > docs/scene_format.md"
 
 
 def test_obstacles_of_every_shape_hold_the_fluid_out(tmp_path):
     import meshio
 
-    from solver import geometry
+    from turbsph.solver import geometry
 
     # a closed cube mesh (12 triangles) as an OBJ file beside the scene
     v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=float)
@@ -168,8 +168,8 @@ def test_fluid_squeezed_against_an_obstacle_is_reported():
     """A fluid block flush against a box obstacle starts over-dense at the contact: one clear warning, with where."""
     import warnings as _w
 
-    from solver.scene import load_scene
-    from solver.simulation import Simulation
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation
     from paths import SCENES
 
     flush = ['obstacles=[{shape="box", lo=[0.28, 0.0, 0.0], hi=[0.4, 0.2, 0.24]}]']

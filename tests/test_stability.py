@@ -14,7 +14,7 @@ import re
 
 import pytest
 
-from pipelines.bench import stability as bs
+from turbsph.pipelines.bench import stability as bs
 
 TINY = ("particles.spacing=0.04",)
 FRAMES = 5

@@ -1,4 +1,4 @@
-"""The water surface per frame (``turbsph run --surface``, ``turbsph surface RUN_DIR``, ``pipelines.surface``).
+"""The water surface per frame (``turbsph run --surface``, ``turbsph surface RUN_DIR``, ``turbsph.pipelines.surface``).
 
 Skipped where pysplashsurf is not installed (it is optional: ``pip install pysplashsurf``), except the
 check that its absence is a one-line error before any work.
@@ -33,7 +33,7 @@ def test_the_surface_of_a_block_of_water_is_its_box():
     """
     import pyvista as pv
 
-    from pipelines.surface import reconstruct
+    from turbsph.pipelines.surface import reconstruct
 
     spacing = 0.02
     axis = (np.arange(10) + 0.5) * spacing
@@ -58,7 +58,7 @@ def test_run_with_surface_writes_a_surface_series(tmp_path):
     """
     import pyvista as pv
 
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
     out = tmp_path / "surface"
     proc = run_cli("run", QUICK, "--out", out, "--frames", "2", "--device", "cpu", "--surface")
@@ -86,7 +86,7 @@ def test_surface_without_pysplashsurf_is_refused_before_any_work(tmp_path, capsy
 
     Broken on purpose (``_check_surface_available`` not called at the start): the run simulated its frames first; failed.
     """
-    from pipelines.cli import main
+    from turbsph.pipelines.cli import main
 
     monkeypatch.setitem(sys.modules, "pysplashsurf", None)  # import pysplashsurf -> ImportError
     out = tmp_path / "none"

@@ -6,9 +6,9 @@ import warp as wp
 from devices import DEVICE
 from test_cli import run_cli
 
-from solver.scene import CONVENTIONAL_OVERRIDES, load_scene
-from solver.simulation import Simulation
-from solver.turbulence.hermite import HERMITE_BASIS, hermite_weights
+from turbsph.solver.scene import CONVENTIONAL_OVERRIDES, load_scene
+from turbsph.solver.simulation import Simulation
+from turbsph.solver.turbulence.hermite import HERMITE_BASIS, hermite_weights
 from paths import SCENES
 
 
@@ -36,7 +36,7 @@ def _set_velocity(sim, fn):
 
 def _walk(sim, omega_normal=None, tau=None, u_prime=None, omega_small=None):
     """The solver's fused neighbour walk (vorticity_walk) generated with only the curl and/or the SSV part on."""
-    from solver.turbulence.vorticity import vorticity_walk
+    from turbsph.solver.turbulence.vorticity import vorticity_walk
 
     ssv = tau is not None
     b = sim.boundary
@@ -67,7 +67,7 @@ def test_sph_curl_of_a_shear_flow_is_exact():
 
 
 def test_ssv_tensor_matches_algorithm_1_and_vanishes_for_uniform_flow():
-    from solver.turbulence.ssv import ssv_filter_velocity
+    from turbsph.solver.turbulence.ssv import ssv_filter_velocity
 
     sim = Simulation(_lattice_scene(), device=DEVICE)
     sim._neighbors()
@@ -167,7 +167,7 @@ def test_each_term_runs_stably_and_writes_its_field(overrides, fields):
 
 @pytest.mark.parametrize("form, min_corr", [("symmetric", 0.75), ("difference", 0.99)])
 def test_instant_kernels_large_scale_vorticity_of_a_shear_wave(form, min_corr):
-    from solver.turbulence.instant_kernels import InstantKernels
+    from turbsph.solver.turbulence.instant_kernels import InstantKernels
 
     scene = _lattice_scene(["particles.spacing=0.025", "domain.hi=[1.0,1.0,0.25]", "fluid_blocks.0.hi=[1.0,1.0,0.25]"])
     sim = Simulation(scene, device=DEVICE)
@@ -196,7 +196,7 @@ def test_instant_kernels_large_scale_vorticity_of_a_shear_wave(form, min_corr):
 
 
 def test_cli_writes_vorticity_fields_and_the_kernel_series(tmp_path):
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
     proc = run_cli("run", SCENES / "quick.toml", "--out", tmp_path / "run", "--frames", "2", "--device", DEVICE, "--quiet",
                    "--set", "turbulence.large.k=1", "--set", "turbulence.normal.k=1", "--set", "turbulence.small.k=0.05",

@@ -47,9 +47,9 @@ def test_reference_data_travel_with_the_package():
     import os
     from pathlib import Path
 
-    import pipelines
+    import turbsph.pipelines as pipelines
 
-    package_data = Path(pipelines.__file__).resolve().parent / "data" / "validation"
+    package_data = Path(turbsph.pipelines.__file__).resolve().parent / "data" / "validation"
     if not os.environ.get("TURBSPH_VALIDATION_DIR"):
         assert vc.VALIDATION == package_data
     for name in ("README.md", "dam_break_surge_front.csv", "tgv3d_re1600_spectral_512.gdiag"):
@@ -65,9 +65,9 @@ def test_taylor_green_3d_scene_sets_the_reference_field():
     Broken on purpose: the scene's amplitude set to 1.01 (--set initial_flow.amplitude=1.01) made this fail."""
     import numpy as np
 
-    from solver.scene import load_scene
-    from solver.simulation import Simulation
-    from pipelines.bench.common import sample_scene
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation
+    from turbsph.pipelines.bench.common import sample_scene
 
     sim = Simulation(load_scene(sample_scene("taylor_green_3d.toml"), vc.taylor_green_3d_overrides(12)), device="cpu")
     frame = sim.frame()

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from paths import SCENES
-from solver.scene import load_scene
-from solver.simulation import Simulation
+from turbsph.solver.scene import load_scene
+from turbsph.solver.simulation import Simulation
 
 METHOD = ["turbulence.hermite=true", "turbulence.epsilon=0.1", "turbulence.large.k=0.5", "turbulence.normal.k=1.0", "turbulence.small.k=0.05"]
 GEOMETRIES = {

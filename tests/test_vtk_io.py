@@ -16,9 +16,9 @@ from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkCommonDataModel import VTK_TRIANGLE, VTK_VERTEX
 from vtkmodules.vtkIOXML import vtkXMLPolyDataReader, vtkXMLUnstructuredGridReader
 
-from solver.frame import Frame
-from vtk_io import FrameWriteError, FrameWriter, Series, read_series, write_obstacles
-from vtk_io.series import frame_file_name, read_pvd, temporary_path
+from turbsph.solver.frame import Frame
+from turbsph.vtk_io import FrameWriteError, FrameWriter, Series, read_series, write_obstacles
+from turbsph.vtk_io.series import frame_file_name, read_pvd, temporary_path
 
 VECTOR_FIELDS = ("velocity", "vorticity_large", "vorticity_normal", "vorticity_small")
 SCALAR_FIELDS = ("speed", "density", "pressure")
@@ -437,7 +437,7 @@ def test_domain_walls_leave_out_open_faces_and_periodic_axes(tmp_path):
     """
     import pyvista as pv
 
-    from vtk_io import domain_walls_file_stem, domain_walls_mesh, wall_faces, write_obstacles
+    from turbsph.vtk_io import domain_walls_file_stem, domain_walls_mesh, wall_faces, write_obstacles
 
     assert wall_faces() == ["x-", "x+", "y-", "y+", "z-", "z+"]
     faces = wall_faces(["y+"], ["z"])

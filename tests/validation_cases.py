@@ -1,13 +1,13 @@
 """Shared runners for the accuracy cases, used by tests/test_validation.py.
 
-The runners live in :mod:`pipelines.validation`, so that the accuracy benchmark
+The runners live in :mod:`turbsph.pipelines.validation`, so that the accuracy benchmark
 (``turbsph bench accuracy``) and the tests run the same code; this module
 re-exports them under the names the tests use.
 """
 
 from __future__ import annotations
 
-from pipelines.validation import (  # noqa: F401
+from turbsph.pipelines.validation import (  # noqa: F401
     VALIDATION,
     load_surge_front,
     load_tgv3d_reference,

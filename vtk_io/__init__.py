@@ -1,7 +1,7 @@
 """VTK output of turbsph: per-frame ``.vtu`` files, a ``.pvd`` index, obstacles and domain walls, reading back.
 
 This package never imports ``solver`` or Warp; it consumes any object shaped
-like ``solver.frame.Frame``.
+like ``turbsph.solver.frame.Frame``.
 """
 
 from .frame_writer import FrameWriteError, FrameWriter, write_obstacles

@@ -95,7 +95,7 @@ class FrameWriteError(OSError):
 
 
 class FrameLike(Protocol):
-    """What :meth:`FrameWriter.write` needs from a frame (see ``solver.frame.Frame``)."""
+    """What :meth:`FrameWriter.write` needs from a frame (see ``turbsph.solver.frame.Frame``)."""
 
     index: int
     time: float
@@ -568,7 +568,7 @@ class FrameWriter:
         """Queue ``frame`` for writing; block only while the queue is full.
 
         ``frame`` is a :class:`FrameLike`, or a pending frame: an object whose ``result()`` returns one
-        (``solver.frame.PendingFrame``, whose arrays are still being copied from the GPU). A pending frame is
+        (``turbsph.solver.frame.PendingFrame``, whose arrays are still being copied from the GPU). A pending frame is
         resolved and validated on the writer thread, and whatever its ``result()`` raises becomes the
         writer's :class:`FrameWriteError` (with that exception as its ``__cause__``).
 

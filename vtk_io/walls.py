@@ -2,7 +2,7 @@
 
 ``domain_walls_mesh`` turns a box (lo, hi) and the faces that have no wall (open
 faces, both faces of a periodic axis) into triangles; the CLI writes it once beside
-the series with :func:`vtk_io.write_obstacles` as ``<scene>_domain.vtp``, so
+the series with :func:`turbsph.vtk_io.write_obstacles` as ``<scene>_domain.vtp``, so
 ParaView and the figures can show the tank. Plain numbers in, numpy out: this
 module knows nothing of ``solver``.
 """

@@ -321,8 +321,8 @@ class _Unstable(RuntimeError):
 
 
 def _validation():
-    """pipelines.validation (imported when a case runs: it imports the solver)."""
-    from pipelines import validation
+    """turbsph.pipelines.validation (imported when a case runs: it imports the solver)."""
+    from turbsph.pipelines import validation
 
     return validation
 
@@ -331,7 +331,7 @@ _SERIES_KEYS = {"times", "ke_ratio", "T", "Z", "l2", "energy", "energy_dns", "di
 
 
 def run_case(case: Case, *, quick: bool, device: str, log=print) -> dict:
-    from solver.simulation import SimulationError
+    from turbsph.solver.simulation import SimulationError
 
     runs = []
     for cfg in case.plan(quick):

@@ -3,7 +3,7 @@
 Every ``turbsph bench`` subcommand records :func:`hardware` and :func:`source_version` in its JSON,
 writes that JSON with :func:`write_json` (or :func:`append_jsonl`), prints its results with
 :func:`markdown_table`, and ends with :func:`exit_status` (non-zero when a case failed). Bad input is a
-:class:`pipelines.errors.CliError` (the CLI prints its one line and exits 2).
+:class:`turbsph.pipelines.errors.CliError` (the CLI prints its one line and exits 2).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
-from pipelines.errors import EXIT_BAD_INPUT, EXIT_OK, CliError
+from turbsph.pipelines.errors import EXIT_BAD_INPUT, EXIT_OK, CliError
 
 #: at least one case failed (unstable, out of memory, an error); it is in the table and the JSON with its reason.
 #: The value of ``turbsph run``'s "the simulation went unstable".
@@ -72,7 +72,7 @@ def scene_argument(text: str) -> str:
 
 def check_scene(path, overrides: Sequence[str] = ()):
     """The scene ``path`` with ``overrides`` loaded once up front: a bad file or ``--set`` is bad input (one line, exit 2)."""
-    from solver.scene import SceneError, load_scene
+    from turbsph.solver.scene import SceneError, load_scene
 
     try:
         return load_scene(path, list(overrides))
@@ -120,14 +120,14 @@ def parse_floats(option: str, text: str) -> list[float]:
 
 def fluid_lattice_count(scene) -> int:
     """Particles the scene's fluid blocks hold on its lattice (before overlap removal)."""
-    from solver.geometry import box_lattice_shape
+    from turbsph.solver.geometry import box_lattice_shape
 
     return sum(math.prod(box_lattice_shape(b.lo, b.hi, scene.particles.spacing)) for b in scene.fluid_blocks)
 
 
 def spacing_for_count(scene_path, target: int, overrides: Sequence[str] = ()) -> tuple[float, int]:
     """The particle spacing whose fluid lattice is closest to ``target`` particles, and that count."""
-    from solver.scene import load_scene
+    from turbsph.solver.scene import load_scene
 
     base = load_scene(scene_path, list(overrides))
     n0 = fluid_lattice_count(base)
@@ -147,7 +147,7 @@ def spacing_for_count(scene_path, target: int, overrides: Sequence[str] = ()) ->
 
 def init_warp():
     """Warp, initialised as ``turbsph run`` does it: no banner, no "Module ... load" lines, no driver noise."""
-    from pipelines.cli import _init_warp  # the CLI's one initialisation (imported late: the CLI imports this package)
+    from turbsph.pipelines.cli import _init_warp  # the CLI's one initialisation (imported late: the CLI imports this package)
 
     return _init_warp()
 

@@ -40,8 +40,8 @@ def long_run(scene_path: str, *, steps: int, device: str, overrides=(), max_wall
     import numpy as np
     import warp as wp
 
-    from solver.scene import load_scene
-    from solver.simulation import Simulation, SimulationError
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation, SimulationError
 
     scene = load_scene(scene_path, list(overrides))
     sim = Simulation(scene, device=device)

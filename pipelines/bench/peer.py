@@ -17,7 +17,7 @@ All three SPlisHSPlasH solvers use Akinci 2012 boundary particles, as ours do.
 Each SPlisHSPlasH case runs in its own subprocess (``--child``: LD_PRELOAD of the system
 libGLdispatch, OMP_NUM_THREADS=2); pysplishsplash is imported only there. A case that
 crashes, runs out of time or explodes is recorded as such. Our cases run ``turbsph run``
-(``pipelines.cli``) on ``--device cpu``; their stepping time is the sum of ``timings.csv``'s
+(``turbsph.pipelines.cli``) on ``--device cpu``; their stepping time is the sum of ``timings.csv``'s
 ``wall_seconds`` (output excluded). SPlisHSPlasH's stepping time runs from the end of its
 first step to the end of its last one (the first step, which may hold setup, is left out
 of time, steps and simulated time alike). Before each run the harness waits until other
@@ -44,7 +44,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Optional, Sequence
 
-from solver.scene import CONVENTIONAL_OVERRIDES
+from turbsph.solver.scene import CONVENTIONAL_OVERRIDES
 
 from .common import (
     bad_input,
@@ -327,7 +327,7 @@ def run_sph_case(name: str, sim_time: float, work: Path, max_wall: float, wall_g
     scene_path.write_text(json.dumps(scene, indent=1))
     result_path = folder / "result.json"
     env = dict(os.environ, OMP_NUM_THREADS="2", LD_PRELOAD=GL_DISPATCH, PYTHONPATH=str(CODE_ROOT))
-    cmd = [sys.executable, "-m", "pipelines.bench.peer", "--child", str(scene_path), "--child-result", str(result_path),
+    cmd = [sys.executable, "-m", "turbsph.pipelines.bench.peer", "--child", str(scene_path), "--child-result", str(result_path),
            "--sim-time", repr(sim_time), "--max-wall", repr(max_wall), "--child-out", str(folder / "out")]
     proc = measured_run(cmd, env, max_wall + 180, folder / "stdout.txt")
     row = {"case": name, "label": case["label"], "tool": "SPlisHSPlasH", "wall_gap": wall_gap, "scene": scene, "process": proc}
@@ -371,7 +371,7 @@ def run_our_case(name: str, sim_time: float, work: Path, max_wall: float) -> dic
         frame_rate = float(tomllib.load(fh)["output"]["frame_rate"])
     frames = round(sim_time * frame_rate)
     out = work / name
-    cmd = [sys.executable, "-m", "pipelines.cli", "run", scene_file, "--device", "cpu", "--frames", str(frames),
+    cmd = [sys.executable, "-m", "turbsph.pipelines.cli", "run", scene_file, "--device", "cpu", "--frames", str(frames),
            "--out", str(out), "--overwrite", "--quiet"]
     for s in case["sets"]:
         cmd += ["--set", s]
@@ -412,7 +412,7 @@ def _our_final_state(out: Path) -> dict:
     """Max speed, max density / rho0, max y, particles outside the tank and front position in the last frame."""
     import numpy as np
 
-    from vtk_io import read_series
+    from turbsph.vtk_io import read_series
 
     try:
         series = read_series(out)
@@ -564,8 +564,8 @@ def run(args) -> int:
 
 
 def _child(argv: Optional[Sequence[str]] = None) -> int:
-    """``python -m pipelines.bench.peer --child SCENE ...``: one SPlisHSPlasH run in its own process (see :func:`run_sph_case`)."""
-    ap = argparse.ArgumentParser(prog="python -m pipelines.bench.peer")
+    """``python -m turbsph.pipelines.bench.peer --child SCENE ...``: one SPlisHSPlasH run in its own process (see :func:`run_sph_case`)."""
+    ap = argparse.ArgumentParser(prog="python -m turbsph.pipelines.bench.peer")
     ap.add_argument("--child", required=True, help="SPlisHSPlasH scene (JSON)")
     ap.add_argument("--child-result", required=True, help="where to write the run's figures (JSON)")
     ap.add_argument("--child-out", required=True, help="SPlisHSPlasH's output folder")

@@ -36,8 +36,8 @@ def time_generation(scene_path, target: int, *, device: str, repeats: int) -> di
     """Median wall time of one kernel generation at ``target`` particles."""
     import warp as wp
 
-    from solver.scene import load_scene
-    from solver.simulation import Simulation
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation
 
     spacing, _ = spacing_for_count(scene_path, target)
     sim = Simulation(load_scene(scene_path, [f"particles.spacing={spacing}"]), device=device, graph=False)

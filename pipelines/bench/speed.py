@@ -28,7 +28,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from solver.scene import CONVENTIONAL_OVERRIDES as CONVENTIONAL
+from turbsph.solver.scene import CONVENTIONAL_OVERRIDES as CONVENTIONAL
 
 from .common import (
     append_jsonl,
@@ -83,8 +83,8 @@ def measure_size(scene_path, *, target: int, variant: str, device: str, warmup_s
     """
     import warp as wp
 
-    from solver.scene import load_scene
-    from solver.simulation import Simulation
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation
 
     spacing, _ = spacing_for_count(scene_path, target, overrides)
     extra = [*overrides, f"particles.spacing={spacing}", *(CONVENTIONAL if variant == "conventional" else ())]
@@ -215,8 +215,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
 
 def run_sweep(args) -> int:
     """``turbsph bench speed``: the size sweep; exit 3 when a size failed."""
-    from solver.scene import SceneError
-    from solver.simulation import SimulationError, check_block_dim
+    from turbsph.solver.scene import SceneError
+    from turbsph.solver.simulation import SimulationError, check_block_dim
 
     device = resolve_device(args.device)
     scene = scene_argument(args.scene)
@@ -268,8 +268,8 @@ def run_frames(scene_path, *, device: str, frames: int, warmup: int, overrides=(
     """Whole frames of one scene, no output: seconds per frame (Table 1's definition), steps/s, per-pass times."""
     import warp as wp
 
-    from solver.scene import load_scene
-    from solver.simulation import Simulation
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation
 
     scene = load_scene(scene_path, list(overrides))
     t0 = time.perf_counter()
@@ -335,8 +335,8 @@ def frames_markdown(rows) -> str:
 
 def run_frames_command(args) -> int:
     """``turbsph bench frames``: whole frames of one scene (or its Table 1 pair)."""
-    from solver.scene import SceneError
-    from solver.simulation import SimulationError
+    from turbsph.solver.scene import SceneError
+    from turbsph.solver.simulation import SimulationError
 
     device = resolve_device(args.device)
     scene = scene_argument(args.scene)
@@ -368,7 +368,7 @@ def run_frames_command(args) -> int:
                 print(f"    {name:48s} {s / max(r['steps'], 1) * 1e3:9.3f} ms/step  {100 * s / total:5.1f} %")
     pair = {r["variant"]: r for r in rows}
     if {"conventional", "method"} <= set(pair):
-        from pipelines.table1 import table1_markdown, table1_row
+        from turbsph.pipelines.table1 import table1_markdown, table1_row
 
         def summary(r: dict) -> dict:
             return {"scene": r["scene"], "device": r["device_name"], "particles": r["fluid_particles"], "frames": r["frames"],

@@ -47,7 +47,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Optional, Sequence
 
-from solver.scene import CONVENTIONAL_OVERRIDES
+from turbsph.solver.scene import CONVENTIONAL_OVERRIDES
 
 from .common import (
     bad_input,
@@ -131,8 +131,8 @@ def run_trial(
     """
     import numpy as np
 
-    from solver.scene import load_scene
-    from solver.simulation import Simulation, SimulationError
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation, SimulationError
 
     scene = load_scene(scene_path or sample_scene("quick.toml"), [*overrides, f"output.frames={frames}"])
     t0 = time.perf_counter()
@@ -560,7 +560,7 @@ def run(args) -> int:
                                         energy_tol=args.energy_tol, device=device, jobs=args.jobs,
                                         extra=tuple(args.overrides), log=log)
         log(f"confinement: safe epsilon <= {confinement['safe_epsilon_max']}, first unbounded {confinement['first_unbounded_epsilon']}")
-    from solver.scene import load_scene
+    from turbsph.solver.scene import load_scene
 
     scene = load_scene(scene_path, [*args.overrides, f"output.frames={args.frames}"])
     first = sweeps[0]["trials"][0] if sweeps else None

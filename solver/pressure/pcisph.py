@@ -141,6 +141,14 @@ class PCISPHSolver:
     def bytes_per_particle(scene) -> int:
         return 40  # x*, rho*, a_np, a_p
 
+    def carried_arrays(self) -> dict:
+        """Per-particle state this solver carries between steps: none (it starts every solve from zero)."""
+        return {}
+
+    def density_passes(self, device_loops: bool = False) -> list:
+        """Nothing between the densities and u_t."""
+        return []
+
     def passes(self, device_loops: bool = False) -> list:
         """Non-pressure forces, then the pressure iteration (host loop, or device loop on the graph path)."""
         solve = self.solve_device_loop if device_loops else self.solve

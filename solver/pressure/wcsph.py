@@ -57,6 +57,14 @@ class WCSPHSolver:
     def bytes_per_particle(scene) -> int:
         return 0
 
+    def carried_arrays(self) -> dict:
+        """Per-particle state this solver carries between steps: none (it starts every solve from zero)."""
+        return {}
+
+    def density_passes(self, device_loops: bool = False) -> list:
+        """Nothing between the densities and u_t."""
+        return []
+
     def passes(self, device_loops: bool = False) -> list:
         """Tait pressure, then a_t (its max |a| feeds the next step's dt)."""
         return [("pressure (Tait)", self.equation_of_state), ("forces", self.forces)]

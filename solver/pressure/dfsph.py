@@ -1,0 +1,391 @@
+"""DFSPH: Divergence-Free SPH (Bender & Koschier 2015, 2017) as a pass provider.
+
+Two implicit solves per step, both Jacobi iterations on kappa_i = rho0 p_i / rho_i^2 (units m^2/s^2) in
+the density-ratio form (volumes V_j = m / rho0, boundary volumes psi_b / rho0; rho_hat = rho / rho0):
+
+    pressure acceleration   a_i = -sum_j V_j (kappa_i + kappa_j) grad W_ij - sum_b V_b kappa_i grad W_ib
+    density change rate     D_i = sum_j V_j (v_i - v_j) . grad W_ij + sum_b V_b v_i . grad W_ib
+    factor (Eq. 11, 2017)   alpha_i = 1 / (sum_j |V_j grad W_ij|^2 + |sum_j V_j grad W_ij + sum_b V_b grad W_ib|^2)
+
+- the divergence-free solve (Algorithm 2), right after the neighbours and densities of the step: drives
+  D_i to zero (only compression counts; particles with fewer than 20 neighbours are left alone), then
+  u_{t-1/2} += dt a^v (the velocity the step starts from is divergence-free at the new positions);
+- the constant-density solve (Algorithm 3), after the non-pressure forces: with v* = u_{t-1/2} + dt a_np
+  and rho_adv = rho_hat + dt D(v*), drives rho_adv + dt^2 sum_j V_j (a_i - a_j) . grad W_ij to 1 (only
+  compression counts), and a_t = a_np + a^p, so the kick, the Hermite correction and the method's
+  forces see the full acceleration as with the other solvers.
+
+Each Jacobi step: r_i = min(s_i - A_i, 0), kappa_i -= r_i alpha_i / dt^k (k = 2 density, 1 divergence),
+with s_i = 1 - rho_adv_i (density) or -D_i (divergence) and A_i the change the current kappa causes. The
+solve stops from min_iterations on once the mean of -r is below the scene's tolerance (density: a
+fraction of rho0; divergence: a fraction of rho0 per step). Warm start (2017, Section 3.3, as
+SPlisHSPlasH's TimeStepDFSPH): the previous step's kappa dt^k, halved, where the particle is compressed.
+The pressure written to the frames is p = kappa rho^2 / rho0 of the density solve.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..kernels import cubic_grad_w
+from ..model import SphParams
+from ..neighbors import NeighborList, pair_vector
+from .pcisph import add_arrays, pcisph_loop_continue, pcisph_loop_start
+
+MIN_NEIGHBORS_FOR_DIVERGENCE = wp.constant(20)  # particle deficiency (free surface, splashes): no divergence solve
+WARM_START_CAP = wp.constant(0.00025)  # SPlisHSPlasH's cap on the warm-start kappa dt^2
+WARM_START_SCALE = wp.constant(0.5)  # the previous step's kappa, halved (a full warm start overshot in the still tank)
+
+
+@wp.kernel
+def dfsph_factor(
+    x: wp.array(dtype=wp.vec3),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    factor: wp.array(dtype=float),
+):
+    """alpha_i = 1 / (sum_j |V_j grad W_ij|^2 + |sum_j V_j grad W_ij + sum_b V_b grad W_ib|^2) (0 for a lone particle)."""
+    i = wp.tid()
+    xi = x[i]
+    vol = p.mass / p.rest_density
+    grad_sum = wp.vec3(0.0)
+    sq_sum = float(0.0)
+    k = int(0)
+    k_end = fluid.count[i]
+    while k < k_end:
+        j = fluid.index[i, k]
+        if j != i:
+            g = vol * cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+            grad_sum += g
+            sq_sum += wp.dot(g, g)
+        k += 1
+    k = int(0)
+    k_end = bnd.count[i]
+    while k < k_end:
+        b = bnd.index[i, k]
+        grad_sum += (bpsi[b] / p.rest_density) * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+        k += 1
+    s = sq_sum + wp.dot(grad_sum, grad_sum)
+    f = float(0.0)
+    if s > 1.0e-9:
+        f = 1.0 / s
+    factor[i] = f
+
+
+@wp.func
+def density_rate(i: int, xi: wp.vec3, vi: wp.vec3, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), fluid: NeighborList,
+                 bx: wp.array(dtype=wp.vec3), bpsi: wp.array(dtype=float), bnd: NeighborList, p: SphParams) -> float:
+    """D_i = sum_j V_j (v_i - v_j) . grad W_ij + sum_b V_b v_i . grad W_ib (the walls are at rest)."""
+    vol = p.mass / p.rest_density
+    d = float(0.0)
+    k = int(0)
+    k_end = fluid.count[i]
+    while k < k_end:
+        j = fluid.index[i, k]
+        if j != i:
+            d += vol * wp.dot(vi - v[j], cubic_grad_w(pair_vector(xi, x[j], p), p.support))
+        k += 1
+    k = int(0)
+    k_end = bnd.count[i]
+    while k < k_end:
+        b = bnd.index[i, k]
+        d += (bpsi[b] / p.rest_density) * wp.dot(vi, cubic_grad_w(pair_vector(xi, bx[b], p), p.support))
+        k += 1
+    return d
+
+
+@wp.kernel
+def divergence_source(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    dt: wp.array(dtype=float),
+    stored: wp.array(dtype=float),
+    rate: wp.array(dtype=float),
+    kappa: wp.array(dtype=float),
+):
+    """rate_i = max(D_i, 0) (0 where the particle has too few neighbours); kappa^v warm-started from ``stored`` (kappa dt)."""
+    i = wp.tid()
+    d = wp.max(density_rate(i, x[i], v[i], x, v, fluid, bx, bpsi, bnd, p), 0.0)
+    if fluid.count[i] + bnd.count[i] < MIN_NEIGHBORS_FOR_DIVERGENCE:
+        d = 0.0
+    rate[i] = d
+    kv = float(0.0)
+    if d > 0.0:
+        kv = 0.5 * stored[i] / dt[0]
+    kappa[i] = kv
+
+
+@wp.kernel
+def density_source(
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    dt: wp.array(dtype=float),
+    stored: wp.array(dtype=float),
+    v_star: wp.array(dtype=wp.vec3),
+    rho_adv: wp.array(dtype=float),
+    kappa: wp.array(dtype=float),
+):
+    """rho_adv = rho_hat + dt D(v*) with v* = u_{t-1/2} + dt a_np (:func:`predict_velocity`); kappa warm-started."""
+    i = wp.tid()
+    h = dt[0]
+    adv = rho[i] / p.rest_density + h * density_rate(i, x[i], v_star[i], x, v_star, fluid, bx, bpsi, bnd, p)
+    rho_adv[i] = adv
+    k = float(0.0)
+    if adv > 1.0:
+        k = WARM_START_SCALE * wp.min(stored[i], WARM_START_CAP) / (h * h)
+    kappa[i] = k
+
+
+@wp.kernel
+def predict_velocity(v_half: wp.array(dtype=wp.vec3), accel_np: wp.array(dtype=wp.vec3), dt: wp.array(dtype=float), v_star: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    v_star[i] = v_half[i] + dt[0] * accel_np[i]
+
+
+@wp.kernel
+def kappa_acceleration(
+    x: wp.array(dtype=wp.vec3),
+    kappa: wp.array(dtype=float),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    accel: wp.array(dtype=wp.vec3),
+):
+    """a_i = -sum_j V_j (kappa_i + kappa_j) grad W_ij - sum_b V_b kappa_i grad W_ib."""
+    i = wp.tid()
+    xi = x[i]
+    ki = kappa[i]
+    vol = p.mass / p.rest_density
+    a = wp.vec3(0.0)
+    k = int(0)
+    k_end = fluid.count[i]
+    while k < k_end:
+        j = fluid.index[i, k]
+        if j != i:
+            a -= (vol * (ki + kappa[j])) * cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+        k += 1
+    k = int(0)
+    k_end = bnd.count[i]
+    while k < k_end:
+        b = bnd.index[i, k]
+        a -= (bpsi[b] / p.rest_density * ki) * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+        k += 1
+    accel[i] = a
+
+
+@wp.kernel
+def jacobi_update(
+    x: wp.array(dtype=wp.vec3),
+    accel: wp.array(dtype=wp.vec3),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    source: wp.array(dtype=float),
+    density_solve: int,
+    factor: wp.array(dtype=float),
+    dt: wp.array(dtype=float),
+    kappa: wp.array(dtype=float),
+    residual: wp.array(dtype=float),
+):
+    """One Jacobi step. density_solve: s = 1 - rho_adv, A = dt^2 div(a); else s = -rate, A = dt div(a).
+
+    ``residual`` receives 1 + |r| (|r| dt for the divergence solve: a density fraction per step, as the
+    tolerance), so the reduction's sum of its excess over 1 (solver/reductions.py) is the error sum."""
+    i = wp.tid()
+    h = dt[0]
+    scale = h
+    s = -source[i]
+    if density_solve != 0:
+        scale = h * h
+        s = 1.0 - source[i]
+    change = scale * density_rate(i, x[i], accel[i], x, accel, fluid, bx, bpsi, bnd, p)
+    r = wp.min(s - change, 0.0)
+    if density_solve == 0:
+        if fluid.count[i] + bnd.count[i] < MIN_NEIGHBORS_FOR_DIVERGENCE:
+            r = 0.0
+    kappa[i] = kappa[i] - r * factor[i] / scale
+    per_step = -r
+    if density_solve == 0:
+        per_step = -r * h
+    residual[i] = 1.0 + per_step
+
+
+@wp.kernel
+def add_velocity(v: wp.array(dtype=wp.vec3), accel: wp.array(dtype=wp.vec3), dt: wp.array(dtype=float)):
+    i = wp.tid()
+    v[i] = v[i] + dt[0] * accel[i]
+
+
+@wp.kernel
+def store_kappa(kappa: wp.array(dtype=float), dt: wp.array(dtype=float), power: int, stored: wp.array(dtype=float)):
+    """kappa dt^power: the warm start of the next step, independent of the step size."""
+    i = wp.tid()
+    h = dt[0]
+    s = kappa[i] * h
+    if power == 2:
+        s = s * h
+    stored[i] = s
+
+
+@wp.kernel
+def kappa_to_pressure(kappa: wp.array(dtype=float), rho: wp.array(dtype=float), rest_density: float, pressure: wp.array(dtype=float)):
+    """p = kappa rho^2 / rho0 (the frames' pressure field)."""
+    i = wp.tid()
+    pressure[i] = kappa[i] * rho[i] * rho[i] / rest_density
+
+
+class DFSPHSolver:
+    """Divergence-free SPH: the factor and divergence solve after the densities, the constant-density solve after
+    the non-pressure forces. Owns its scratch; iterates on the host, or in device loops on the graph path."""
+
+    name = "dfsph"
+    sound_speed = 0.0
+
+    def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool):
+        from ..forces import TERM_GRAVITY, TERM_VISCOSITY
+
+        n, dev = state.capacity, state.device
+        self.cfg = scene.solver.dfsph
+        self.model = model
+        self.state, self.params, self.fluid, self.boundary = state, params, fluid, boundary
+        self.reducer, self.launch, self.stats = reducer, launch, stats
+        self.terms_nonpressure = (int(TERM_VISCOSITY) if viscosity_in_forces else 0) | int(TERM_GRAVITY)
+        z1 = lambda: wp.zeros(n, dtype=float, device=dev)  # noqa: E731
+        z3 = lambda: wp.zeros(n, dtype=wp.vec3, device=dev)  # noqa: E731
+        self.factor, self.kappa, self.source, self.residual = z1(), z1(), z1(), z1()
+        self.stored_density, self.stored_divergence = z1(), z1()
+        self.accel_np, self.accel_p, self.v_star = z3(), z3(), z3()
+        self.error_stats = wp.zeros(2, dtype=float, device=dev)
+        self.loops = {}
+        self.last = (0, 0.0, 0.0)  # density solve: iterations, mean and peak residual
+        self.last_divergence = (0, 0.0)
+
+    @staticmethod
+    def bytes_per_particle(scene) -> int:
+        return 6 * 4 + 3 * 12  # factor, kappa, source, residual, two warm starts; a_np, a_p, v*
+
+    def carried_arrays(self) -> dict:
+        """The warm starts (kappa dt^2, kappa^v dt): carried between steps, permuted with the particles, checkpointed."""
+        return {"stored_density": self.stored_density, "stored_divergence": self.stored_divergence}
+
+    def density_passes(self, device_loops: bool = False) -> list:
+        """The factor and, where the scene asks, the divergence-free solve (after the step's densities)."""
+        out = [("DFSPH factor", self.compute_factor)]
+        if self.cfg.divergence_solve:
+            out.append(("divergence solve (DFSPH)", lambda: self.divergence_solve(device_loops)))
+        return out
+
+    def passes(self, device_loops: bool = False) -> list:
+        return [("non-pressure forces", self.forces_nonpressure), ("pressure (DFSPH)", lambda: self.density_solve(device_loops))]
+
+    def initial_pressure(self) -> None:
+        """DFSPH starts from zero pressure."""
+
+    def enable_device_loop(self) -> None:
+        dev = self.state.device
+        for name in ("density", "divergence"):
+            self.loops[name] = (wp.zeros(1, dtype=wp.int32, device=dev), wp.zeros(1, dtype=wp.int32, device=dev), wp.zeros(5, dtype=float, device=dev))
+
+    # ------------------------------------------------------------------ passes
+
+    def _args(self):
+        b = self.boundary
+        return [self.fluid.lists, b.x, b.psi, b.lists, self.params]
+
+    def compute_factor(self) -> None:
+        s = self.state
+        self.launch(dfsph_factor, s.count, [s.x, *self._args(), self.factor])
+
+    def forces_nonpressure(self) -> None:
+        from ..forces import compute_accelerations
+
+        s, b = self.state, self.boundary
+        self.launch(compute_accelerations, s.count,
+                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.terms_nonpressure, self.accel_np])
+        self.reducer.max_length(self.accel_np, s.count, s.max_accel)
+
+    def _iteration(self, density_solve: int) -> None:
+        s, n = self.state, self.state.count
+        self.launch(kappa_acceleration, n, [s.x, self.kappa, *self._args(), self.accel_p])
+        self.launch(jacobi_update, n, [s.x, self.accel_p, *self._args(), self.source, density_solve, self.factor, s.dt, self.kappa, self.residual])
+        self.error_stats.zero_()
+        self.reducer.compression_stats(self.residual, n, 1.0, self.error_stats)
+
+    def _solve(self, density_solve: int, tolerance: float, device_loops: bool) -> tuple:
+        """Iterate; the host loop returns (iterations, mean residual, peak residual)."""
+        n = self.state.count
+        cfg = self.cfg
+        min_it = cfg.min_iterations if density_solve else 1
+        if device_loops:
+            iteration, keep, totals = self.loops["density" if density_solve else "divergence"]
+
+            def body():
+                self._iteration(density_solve)
+                self.launch(pcisph_loop_continue, 1, [self.error_stats, n, min_it, cfg.max_iterations, tolerance, 1.0e30, iteration, totals, keep])
+
+            self.launch(pcisph_loop_start, 1, [iteration, keep])
+            wp.capture_while(keep, body)
+            return None
+        iterations, mean, peak = 0, 0.0, 0.0
+        for it in range(cfg.max_iterations):
+            self._iteration(density_solve)
+            iterations = it + 1
+            es = self.error_stats.numpy()
+            mean, peak = float(es[0]) / max(n, 1), float(es[1])
+            if iterations >= min_it and mean <= tolerance:
+                break
+        return iterations, mean, peak
+
+    def divergence_solve(self, device_loops: bool = False) -> None:
+        """Algorithm 2: make the starting velocity divergence-free at the new positions; u_{t-1/2} += dt a^v."""
+        s, n = self.state, self.state.count
+        self.launch(divergence_source, n, [s.x, s.v_half, *self._args(), s.dt, self.stored_divergence, self.source, self.kappa])
+        result = self._solve(0, self.cfg.max_divergence_error, device_loops)
+        self.launch(kappa_acceleration, n, [s.x, self.kappa, *self._args(), self.accel_p])
+        self.launch(add_velocity, n, [s.v_half, self.accel_p, s.dt])
+        self.launch(store_kappa, n, [self.kappa, s.dt, 1, self.stored_divergence])
+        if result is not None:
+            self.last_divergence = result[:2]
+
+    def density_solve(self, device_loops: bool = False) -> None:
+        """Algorithm 3: kappa such that the predicted density is rho0 where compressed; a_t = a_np + a^p."""
+        s, n = self.state, self.state.count
+        self.launch(predict_velocity, n, [s.v_half, self.accel_np, s.dt, self.v_star])
+        self.launch(density_source, n, [s.x, s.rho, *self._args(), s.dt, self.stored_density, self.v_star, self.source, self.kappa])
+        result = self._solve(1, self.cfg.max_density_error, device_loops)
+        self.launch(kappa_acceleration, n, [s.x, self.kappa, *self._args(), self.accel_p])
+        self.launch(add_arrays, n, [self.accel_np, self.accel_p, s.accel])
+        self.launch(store_kappa, n, [self.kappa, s.dt, 2, self.stored_density])
+        self.launch(kappa_to_pressure, n, [self.kappa, s.rho, self.model.rest_density, s.pressure])
+        if result is not None:
+            iterations, mean, peak = result
+            self.stats.pressure_iterations += iterations
+            self.stats.max_density_error = max(self.stats.max_density_error, mean)
+            self.last = result
+
+    def read_device_totals(self, frame_end: bool) -> None:
+        """Fold the device loops' counters into the host stats."""
+        totals = self.loops["density"][2].numpy()
+        self.stats.pressure_iterations += int(round(float(totals[0])))
+        if frame_end:
+            self.stats.max_density_error = max(self.stats.max_density_error, float(totals[1]))
+            self.last = (int(totals[2]), float(totals[3]), float(totals[4]))
+        for _, _, t in self.loops.values():
+            t.zero_()
