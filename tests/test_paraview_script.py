@@ -29,7 +29,7 @@ needs_paraview = pytest.mark.skipif(PVBATCH is None or XVFB is None, reason="pvb
 
 def script_path() -> Path:
     """Where a user finds the script: next to the installed ``turbsph.pipelines.paraview`` package."""
-    proc = subprocess.run([sys.executable, "-c", "import pipelines.paraview, os; print(os.path.dirname(turbsph.pipelines.paraview.__file__))"],
+    proc = subprocess.run([sys.executable, "-c", "import turbsph.pipelines.paraview as p, os; print(os.path.dirname(p.__file__))"],
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     return Path(proc.stdout.strip()) / "open_series.py"

@@ -84,7 +84,7 @@ def test_benchmark_entry_point_writes_json_and_markdown(tmp_path):
     out = tmp_path / "stability.json"
     code = _main([
         "--frames", "5", "--set", "particles.spacing=0.04", "--solvers", "pcisph", "--turbulence", "off", "--tol", "0.5", "--scan", "0.5",
-        "--epsilons", "0,5", "--runaway", "0.6", "--json", str(out), "--markdown", str(md), "--machine", "test VM",
+        "--epsilons", "0,5", "--runaway", "0.4", "--json", str(out), "--markdown", str(md), "--machine", "test VM",
     ])
     assert code == 0
     result = json.loads(out.read_text())

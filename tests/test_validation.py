@@ -49,7 +49,7 @@ def test_reference_data_travel_with_the_package():
 
     import turbsph.pipelines as pipelines
 
-    package_data = Path(turbsph.pipelines.__file__).resolve().parent / "data" / "validation"
+    package_data = Path(pipelines.__file__).resolve().parent / "data" / "validation"
     if not os.environ.get("TURBSPH_VALIDATION_DIR"):
         assert vc.VALIDATION == package_data
     for name in ("README.md", "dam_break_surge_front.csv", "tgv3d_re1600_spectral_512.gdiag"):

@@ -5,7 +5,7 @@
             [--size 1200x800] [--obstacles show|hide|auto] [--walls show|hide]
 
 SERIES may also be a run folder. Find this script with
-``python -c "import pipelines.paraview, os; print(os.path.dirname(turbsph.pipelines.paraview.__file__))"``.
+``python -c "import turbsph.pipelines.paraview as p, os; print(os.path.dirname(p.__file__))"``.
 It runs under ``pvbatch`` or ``pvpython`` (ParaView 5.10+; on a machine without a
 display start ``Xvfb`` and set ``DISPLAY``, or use an EGL/OSMesa ParaView build).
 Open the saved ``.pvsm`` in the ParaView GUI with File > Load State.
