@@ -5,9 +5,8 @@ and the code that runs is the installed ``turbsph.*`` package, not the clone's f
 
 Slow (a real ``pip install`` with its dependencies, from the package cache where it has them):
 marked ``slow``; it runs in CI and with ``python -m pytest`` (``-m "not slow"`` skips it).
-Broken on purpose: the validation data left out of the package data (the accuracy benchmark failed
-in the fresh environment), and ``sample_scenes`` dropped from the packages (the installed
-benchmarks could not find their scenes).
+Broken on purpose: the validation data left out of the package data (failed: the installed
+package could not read dam_break_surge_front.csv).
 """
 
 from __future__ import annotations
@@ -47,6 +46,9 @@ def test_a_fresh_clone_installs_and_runs_from_anywhere(tmp_path):
     work.mkdir()
     where = _run([bin_dir / "python", "-c", "import turbsph.solver, turbsph.pipelines; print(turbsph.solver.__file__)"], cwd=work, env=env)
     assert str(venv) in where.stdout and str(clone) not in where.stdout
+    # the reference data the accuracy cases read travel with the installed package
+    _run([bin_dir / "python", "-c", "from turbsph.pipelines.validation import load_surge_front, load_tgv3d_reference; "
+          "assert load_surge_front() and len(load_tgv3d_reference()) > 10"], cwd=work, env=env)
     turbsph = bin_dir / "turbsph"
     _run([turbsph, "run", clone / "sample_scenes" / "quick.toml", "--frames", "4", "--out", "quick", "--device", "cpu", "--quiet"], cwd=work, env=env)
     assert (work / "quick" / "quick.pvd").exists() and (work / "quick" / "run.json").exists()
