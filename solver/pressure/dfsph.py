@@ -30,7 +30,7 @@ import warp as wp
 from ..kernels import cubic_grad_w
 from ..model import SphParams
 from ..neighbors import NeighborList, pair_vector
-from .pcisph import add_arrays, pcisph_loop_continue, pcisph_loop_start
+from .pcisph import PCISPHSolver, add_arrays, pcisph_loop_continue, pcisph_loop_start
 
 MIN_NEIGHBORS_FOR_DIVERGENCE = wp.constant(20)  # particle deficiency (free surface, splashes): no divergence solve
 WARM_START_CAP = wp.constant(0.00025)  # SPlisHSPlasH's cap on the warm-start kappa dt^2
@@ -313,13 +313,7 @@ class DFSPHSolver:
         s = self.state
         self.launch(dfsph_factor, s.count, [s.x, *self._args(), self.factor])
 
-    def forces_nonpressure(self) -> None:
-        from ..forces import compute_accelerations
-
-        s, b = self.state, self.boundary
-        self.launch(compute_accelerations, s.count,
-                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.terms_nonpressure, self.accel_np])
-        self.reducer.max_length(self.accel_np, s.count, s.max_accel)
+    forces_nonpressure = PCISPHSolver.forces_nonpressure  # a_np = g + viscosity, then max |a| (the same pass)
 
     def _iteration(self, density_solve: int) -> None:
         s, n = self.state, self.state.count
