@@ -48,6 +48,10 @@ from .turbulence.method import TurbulenceMethod
 __all__ = ["Simulation", "SimulationError", "StepStats", "check_block_dim", "default_device", "estimated_bytes"]
 
 INITIAL_COMPRESSION_TOLERANCE = 0.02  # warn when fluid starts squeezed by more than this
+#: written into every frame's field data, so a ParaView user finds each field's unit in the file itself
+POINT_FIELD_UNITS = ("velocity [m/s] u at the frame time; speed [m/s]; density [kg/m^3]; pressure [Pa]; id [-] stable particle id; "
+                     "vorticity_large, vorticity_normal [1/s] the carried vorticity of Eq. 12 (instant kernels, SPH curl); "
+                     "vorticity_small [m/s^3] |div tau| curl u' (Eq. 11); *_magnitude: the vector's length in its unit")
 
 
 def default_device() -> str:
@@ -402,7 +406,7 @@ class Simulation:
         claim = self.snapshot_staging.copy(fields, n, timing=timing)
         m = self.model
         field_data = {"scene": self.scene.name, "solver": self.method, "spacing": m.spacing, "support_radius": m.support,
-                      "particle_mass": m.mass, "dt": dt}
+                      "particle_mass": m.mass, "dt": dt, "point_field_units": POINT_FIELD_UNITS}
         if self.sources.active:
             field_data.update({"emitted": self.sources.emitted, "removed": self.sources.removed, "capacity": s.capacity})
         index, wanted = self.frame_index, self.scene.output.fields

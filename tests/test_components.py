@@ -109,3 +109,16 @@ def test_a_particle_pushed_through_a_wall_is_named_with_where_and_when():
     pid = int(sim.state.ids.numpy()[k])
     assert "1 particles left the domain through a wall" in message
     assert f"particle {pid} at" in message and "step" in message and "try a smaller solver.cfl" in message
+
+
+def test_every_point_field_of_a_frame_has_its_unit_in_the_field_data():
+    """A ParaView user finds each field's unit in the file (field data ``point_field_units``).
+
+    Broken on purpose: vorticity_small misspelt in the units text (failed on that name)."""
+    sim = Simulation(load_scene(SCENES / "quick.toml", ["particles.spacing=0.04", *METHOD]), device="cpu")
+    frame = sim.frame()
+    units = frame.field_data["point_field_units"]
+    for name in frame.point_data:
+        base = name[: -len("_magnitude")] if name.endswith("_magnitude") else name
+        assert base in units, name
+    assert "vorticity_small [m/s^3]" in units and "[1/s]" in units
