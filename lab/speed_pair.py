@@ -20,14 +20,16 @@ CONV = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k
 d = 0.02 * (24000.0 / target) ** (1.0 / 3.0)
 ov = [f"particles.spacing={d!r}", "output.frames=1000"] + (CONV if variant == "conventional" else [])
 scene = load_scene(tree + "/sample_scenes/dam_break.toml", ov)
-sim = Simulation(scene, device="cuda")
+import os
+device = os.environ.get("DEVICE", "cuda")
+sim = Simulation(scene, device=device)
 for _ in range(3):
     sim.advance_frame()
 sim.state.frame_end.assign(np.array([1.0e30], dtype=np.float64))
 sim.turbulence.start_frame(sim.frame_index)
 sim.run_steps(30)
 wp.synchronize_device(sim.device)
-steps = 200 if target < 100000 else 60
+steps = int(os.environ.get("STEPS", "200" if target < 100000 else "60"))
 times = []
 for r in range(repeats):
     sim.reset_stats()
@@ -39,7 +41,7 @@ for r in range(repeats):
 st = sim.reset_stats()
 times.sort()
 print(json.dumps({"particles": sim.state.count, "ms_per_step_median": 1e3 * times[len(times) // 2], "ms_all": [1e3 * t for t in times],
-                  "graph": bool(sim.use_graph), "device": wp.get_device("cuda").name, "spacing": d,
+                  "graph": bool(sim.use_graph), "device": wp.get_device(device).name, "spacing": d,
                   "pcisph_iterations_last_batch": st.pressure_iterations / max(st.steps, 1)}))
 '''
 
@@ -47,7 +49,7 @@ def main():
     out, trees = sys.argv[1], [a.split("=", 1) for a in sys.argv[2:]]
     rows = []
     for rnd in range(int(os.environ.get("ROUNDS", "2"))):
-        for target in (24000, 1000000):
+        for target in [int(t) for t in os.environ.get("TARGETS", "24000,1000000").split(",")]:
             for variant in ("conventional", "method"):
                 for label, path in (trees if rnd == 0 else trees[::-1]):
                     p = subprocess.run([sys.executable, "-c", CHILD, path, str(target), variant, os.environ.get("REPEATS", "5")], capture_output=True, text=True)
