@@ -104,9 +104,9 @@ class Boundary:
         return self.count > 0
 
     @staticmethod
-    def bytes_for(count: int, fluid_capacity: int, model) -> int:
-        """Device bytes: positions, psi, the boundary-boundary lists of the psi set-up (transient, counted)."""
-        del fluid_capacity  # the fluid->boundary lists are counted with the fluid's neighbour lists
+    def bytes_for(count: int, model) -> int:
+        """Device bytes: positions, psi, the boundary-boundary lists of the psi set-up (transient, counted); the
+        fluid->boundary lists are counted with the fluid's neighbour lists."""
         return count * (12 + 4 + 4 + model.boundary_self_capacity * 4)
 
     def allocate(self, device, params, *, fluid_capacity: int, periodic: bool, cells_per_radius: int, layout, domain) -> None:

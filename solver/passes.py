@@ -8,7 +8,7 @@ the step of the paper's Figure 1.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import warp as wp
@@ -35,8 +35,4 @@ class StepStats:
     pressure_iterations: int = 0
     max_density_error: float = 0.0
     wall_seconds: float = 0.0
-    pass_seconds: dict = None
-
-    def __post_init__(self):
-        if self.pass_seconds is None:
-            self.pass_seconds = {}
+    pass_seconds: dict = field(default_factory=dict)
