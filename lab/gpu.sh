@@ -57,7 +57,7 @@ BENCH="python -m turbsph.pipelines.cli bench"  # `turbsph bench`, from this tree
 case "$MODE" in
 cuda-tests)
   TURBSPH_TEST_DEVICE=$DEVICE timeout 300 python -m pytest -q -p no:cacheprovider tests/test_kernels_neighbors.py tests/test_reductions.py \
-    tests/test_graph.py tests/test_turbulence.py tests/test_reorder_snapshot.py 2>&1 | tee "$OUT/cuda_tests.log" | tail -3; keep ;;
+    tests/test_graph.py tests/test_turbulence.py tests/test_reorder_snapshot.py tests/test_dfsph.py tests/test_vorticity_known_answers.py 2>&1 | tee "$OUT/cuda_tests.log" | tail -3; keep ;;
 speed)
   timeout 540 $BENCH speed --device "$DEVICE" --sizes "${SIZES:-24k,250k,1M,4M}" --loops "${LOOPS:-graph,host}" --profile --min-seconds 1 \
     ${BENCH_ARGS:-} --json "$OUT/speed.json" --markdown "$OUT/speed.md"; keep ;;

@@ -48,10 +48,11 @@ print(json.dumps({"particles": sim.state.count, "ms_per_step_median": 1e3 * time
 def main():
     out, trees = sys.argv[1], [a.split("=", 1) for a in sys.argv[2:]]
     rows = []
-    for rnd in range(int(os.environ.get("ROUNDS", "2"))):
+    first = int(os.environ.get("ROUND_START", "0"))  # a later call can run round 1 (new tree first) on its own
+    for rnd in range(first, first + int(os.environ.get("ROUNDS", "2"))):
         for target in [int(t) for t in os.environ.get("TARGETS", "24000,1000000").split(",")]:
             for variant in ("conventional", "method"):
-                for label, path in (trees if rnd == 0 else trees[::-1]):
+                for label, path in (trees if rnd % 2 == 0 else trees[::-1]):
                     p = subprocess.run([sys.executable, "-c", CHILD, path, str(target), variant, os.environ.get("REPEATS", "5")], capture_output=True, text=True)
                     if p.returncode != 0:
                         row = {"tree": label, "target": target, "variant": variant, "round": rnd, "error": p.stderr[-800:]}

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from devices import DEVICE
 from paths import SCENES
 from turbsph.solver.scene import load_scene
 from turbsph.solver.simulation import Simulation
@@ -21,7 +22,7 @@ METHOD = ["turbulence.hermite=true", "turbulence.large.k=0.5", "turbulence.norma
 
 @pytest.mark.parametrize("target", [1e-3, 3e-4])
 def test_constant_density_solve_holds_its_tolerance(target):
-    sim = Simulation(load_scene(SCENES / "quick.toml", [*DFSPH, f"solver.dfsph.max_density_error={target}"]), device="cpu")
+    sim = Simulation(load_scene(SCENES / "quick.toml", [*DFSPH, f"solver.dfsph.max_density_error={target}"]), device=DEVICE)
     worst, iterations, steps = 0.0, 0, 0
     for _ in range(6):
         sim.advance_frame()
@@ -35,7 +36,7 @@ def test_constant_density_solve_holds_its_tolerance(target):
 
 
 def test_divergence_solve_converges_within_its_tolerance():
-    sim = Simulation(load_scene(SCENES / "quick.toml", DFSPH), device="cpu")
+    sim = Simulation(load_scene(SCENES / "quick.toml", DFSPH), device=DEVICE)
     tol = sim.scene.solver.dfsph.max_divergence_error
     sim.advance_frame()
     sim.begin_free_run()
@@ -51,11 +52,11 @@ def test_divergence_solve_converges_within_its_tolerance():
 
 
 def test_the_step_has_the_dfsph_passes_in_place():
-    sim = Simulation(load_scene(SCENES / "quick.toml", [*DFSPH, "turbulence.hermite=false"]), device="cpu")
+    sim = Simulation(load_scene(SCENES / "quick.toml", [*DFSPH, "turbulence.hermite=false"]), device=DEVICE)
     names = [n for n, _ in sim.passes]
     assert names[:6] == ["time step", "neighbors", "density", "DFSPH factor", "divergence solve (DFSPH)", "velocity at t"]
     assert names[6:9] == ["non-pressure forces", "pressure (DFSPH)", "kick"]
-    off = Simulation(load_scene(SCENES / "quick.toml", [*DFSPH, "solver.dfsph.divergence_solve=false"]), device="cpu")
+    off = Simulation(load_scene(SCENES / "quick.toml", [*DFSPH, "solver.dfsph.divergence_solve=false"]), device=DEVICE)
     assert "divergence solve (DFSPH)" not in [n for n, _ in off.passes]
 
 
@@ -63,7 +64,7 @@ def test_the_step_has_the_dfsph_passes_in_place():
 def test_graph_frames_equal_host_loop_frames(overrides):
     frames = []
     for graph in (False, True):
-        sim = Simulation(load_scene(SCENES / "quick.toml", [*DFSPH, *overrides]), device="cpu", graph=graph)
+        sim = Simulation(load_scene(SCENES / "quick.toml", [*DFSPH, *overrides]), device=DEVICE, graph=graph)
         for _ in range(3):
             sim.advance_frame()
         stats = sim.reset_stats()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from devices import DEVICE
 from paths import SCENES
 from turbsph.solver.scene import load_scene
 from turbsph.solver.simulation import Simulation
@@ -30,7 +31,7 @@ OMEGA = np.array([0.3, -0.5, 1.0])  # rigid rotation rate [1/s]; the vorticity i
 
 def _sim(geometry: str) -> Simulation:
     overrides = ["gravity=[0,0,0]", "particles.spacing=0.04", *METHOD, *GEOMETRIES[geometry]]
-    return Simulation(load_scene(SCENES / "quick.toml", overrides), device="cpu")
+    return Simulation(load_scene(SCENES / "quick.toml", overrides), device=DEVICE)
 
 
 def _computed(sim: Simulation, velocity) -> dict[str, np.ndarray]:
@@ -77,7 +78,7 @@ def test_a_uniformly_moving_block_keeps_its_speed_under_the_full_method():
     Broken on purpose: curl_form = "symmetric" (the paper's Eq. 5) changed the mean speed by 0.3 %."""
     overrides = ["gravity=[0,0,0]", "particles.spacing=0.04", *METHOD, *GEOMETRIES["free surface"],
                  "fluid_blocks.0.velocity=[1.0,0.5,-0.3]", "output.frame_rate=50"]
-    sim = Simulation(load_scene(SCENES / "quick.toml", overrides), device="cpu")
+    sim = Simulation(load_scene(SCENES / "quick.toml", overrides), device=DEVICE)
     u0 = np.linalg.norm(sim.frame().point_data["velocity"], axis=1).mean()
     for _ in range(3):
         sim.advance_frame()
