@@ -18,7 +18,8 @@ from vtkmodules.vtkIOXML import vtkXMLPolyDataReader, vtkXMLUnstructuredGridRead
 
 from turbsph.solver.frame import Frame
 from turbsph.vtk_io import FrameWriteError, FrameWriter, Series, read_series, write_obstacles
-from turbsph.vtk_io.series import frame_file_name, read_pvd, temporary_path
+from turbsph.vtk_io.atomic_files import temporary_path
+from turbsph.vtk_io.series import frame_file_name, read_pvd
 
 VECTOR_FIELDS = ("velocity", "vorticity_large", "vorticity_normal", "vorticity_small")
 SCALAR_FIELDS = ("speed", "density", "pressure")

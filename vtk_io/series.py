@@ -1,4 +1,4 @@
-"""ParaView ``.pvd`` collection files: naming, atomic writing and parsing.
+"""ParaView ``.pvd`` collection files: naming, atomic writing, parsing and continuing a series.
 
 A ``.pvd`` lists one ``<DataSet timestep="..." file="..."/>`` per frame. It is
 rewritten after every frame through a temporary file in the same folder and
@@ -12,8 +12,10 @@ import re
 import sys
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
-from typing import Iterable, NamedTuple
+from typing import Iterable, Mapping, NamedTuple
 from xml.sax.saxutils import quoteattr
+
+from .atomic_files import atomic_write_bytes
 
 
 class SeriesEntry(NamedTuple):
@@ -49,56 +51,6 @@ def frame_index_from_name(series_name: str, file_name: str) -> int | None:
     """
     match = re.fullmatch(re.escape(series_name) + r"_(\d+)\.vtu", Path(file_name).name)
     return int(match.group(1)) if match else None
-
-
-def temporary_path(final_path: Path) -> Path:
-    """Return the temporary name used while ``final_path`` is being written.
-
-    The name is hidden, lives in the same folder (so ``os.replace`` is atomic)
-    and contains the process id, so two processes never share one.
-    """
-    return final_path.with_name(f".{final_path.name}.{os.getpid()}.tmp")
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes, *, fsync: bool = True) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file, then ``os.replace``).
-
-    Parameters
-    ----------
-    path : path-like
-        Destination file.
-    data : bytes
-        Complete new content.
-    fsync : bool
-        Flush the temporary file to disk before the rename, so that after a
-        crash ``path`` holds either the old or the new content, never nothing.
-
-    Raises
-    ------
-    OSError
-        If any step fails; the temporary file is removed and ``path`` is
-        left as it was.
-    """
-    final_path = Path(path)
-    tmp_path = temporary_path(final_path)
-    try:
-        with open(tmp_path, "wb") as stream:
-            stream.write(data)
-            stream.flush()
-            if fsync:
-                os.fsync(stream.fileno())
-        os.replace(tmp_path, final_path)
-    except BaseException:
-        remove_quietly(tmp_path)
-        raise
-
-
-def remove_quietly(path: Path) -> None:
-    """Delete ``path`` if it exists (not following symlinks), ignoring errors."""
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
 
 
 def pvd_text(entries: Iterable[SeriesEntry]) -> str:
@@ -174,3 +126,29 @@ def read_pvd(path: str | os.PathLike) -> list[SeriesEntry]:
             ) from exc
         entries.append(SeriesEntry(time, file_name))
     return entries
+
+
+def sorted_entries(entries: Mapping[int, SeriesEntry]) -> list[SeriesEntry]:
+    """Return the entries ordered by frame index."""
+    return [entries[index] for index in sorted(entries)]
+
+
+def entries_to_keep(pvd_path: Path, series_name: str, append_from: int) -> dict[int, SeriesEntry]:
+    """Entries of an existing ``.pvd`` with frame index < ``append_from`` (a series continued from that frame)."""
+    if append_from < 0:
+        raise ValueError(f"append_from must be >= 0, got {append_from}")
+    if not pvd_path.exists():
+        if append_from == 0:
+            return {}
+        raise ValueError(f"cannot continue series from frame {append_from}: {pvd_path} not found")
+    kept: dict[int, SeriesEntry] = {}
+    for entry in read_pvd(pvd_path):
+        index = frame_index_from_name(series_name, entry.file)
+        if index is None:
+            raise ValueError(
+                f"cannot continue series {pvd_path}: entry {entry.file!r} does not follow "
+                f"the {frame_file_name(series_name, 0).replace('000000', 'NNNNNN')} naming"
+            )
+        if index < append_from:
+            kept[index] = entry
+    return kept
