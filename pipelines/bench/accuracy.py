@@ -1,6 +1,6 @@
 """Accuracy benchmark: run time against error for every validation case and a set of solver settings.
 
-    turbsph bench accuracy [--cases hydrostatic,taylor_green_2d,surge_front,poiseuille,taylor_green_3d]
+    turbsph bench accuracy [--cases hydrostatic,taylor_green_2d,surge_front,poiseuille,taylor_green_3d,spheric_test2]
         [--quick] [--out DIR] [--device cpu] [--replot]
 
 For each case (``pipelines/validation.py``) a plan of configurations is run: a particle-spacing ladder
@@ -13,7 +13,12 @@ and its error against the case's reference. Written to DIR (default ``runs/bench
 - ``accuracy.json``: hardware, plan, every run's configuration, cost, error and metrics;
 - ``accuracy.md``: one Markdown table per case;
 - ``accuracy_pareto.png``: run time vs error per case (log-log) with the Pareto front;
-- ``tgv3d_energy.png``, ``poiseuille_profile.png``: the time series / profiles behind two of the cases.
+- ``tgv3d_energy.png``, ``poiseuille_profile.png``, ``spheric_gauges.png``: the time series / profiles behind
+  three of the cases (pipelines/bench/accuracy_plots.py).
+
+``spheric_test2`` (SPHERIC benchmark 2, the dam break against a box, against the experiment of Kleefsman et
+al. 2005; estimators and errors in pipelines/bench/spheric.py) runs the conventional solver and the paper's
+method at d = 40 and 30 mm on the CPU, and also at 20 mm on a CUDA device (``--device cuda``).
 
 ``--quick`` runs the coarsest level and one variant of each case over a shorter time (the tests use it).
 A configuration that goes unstable is recorded with ``status = "unstable"`` and its message, and the
@@ -35,7 +40,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 
+from . import spheric
+from .accuracy_plots import pareto_front, plot_pareto, plot_poiseuille, plot_spheric, plot_tgv3d
 from .common import bad_input, exit_status, fmt, hardware, log as _stderr, resolve_device, source_version, write_json
+
+__all__ = ["CASES", "SCHEMA", "Config", "Case", "run", "run_case", "add_arguments", "markdown", "write_outputs", "failed_runs", "pareto_front"]
 
 SCHEMA = "turbsph-bench-accuracy/1"
 TURBULENCE_ON = ("turbulence.normal.k=1.0", "turbulence.small.k=0.05", "turbulence.large.k=0.5")
@@ -113,6 +122,10 @@ class Case:
     plan: Callable[[bool], list[Config]]
     notes: str = ""
     derive: Optional[Callable[[dict], dict]] = None  # metrics re-derived from a stored run's series (--replot)
+    device_plan: Optional[Callable[[bool, str], list[Config]]] = None  # a plan that depends on the device (used instead of plan)
+
+    def configs(self, quick: bool, device: str) -> list[Config]:
+        return self.device_plan(quick, device) if self.device_plan else self.plan(quick)
 
 
 def _hydro_overrides(d: float) -> list[str]:
@@ -164,6 +177,31 @@ def _run_tgv3d(cfg: Config, quick: bool, device: str) -> dict:
     ov = v.taylor_green_3d_overrides(int(cfg.level)) + cfg.overrides()
     r = v.run_taylor_green_3d(ov, t_end=0.5 if quick else 3.0, device=device, warmup=True)
     return r
+
+
+def _run_spheric(cfg: Config, quick: bool, device: str) -> dict:
+    """SPHERIC test 2: the conventional overrides first, then the configuration's (so "turb on" + Hermite is the scene's method)."""
+    from turbsph.solver.scene import CONVENTIONAL_OVERRIDES
+
+    ov = [*CONVENTIONAL_OVERRIDES, f"particles.spacing={cfg.level!r}", *cfg.overrides()]
+    r = spheric.run_spheric(ov, t_end=spheric.QUICK_T_END if quick else spheric.FULL_T_END, device=device, warmup=True)
+    if r["outside_tank_max"]:
+        raise _Unstable(f"{r['outside_tank_max']} particles left the tank")
+    return r
+
+
+#: SPHERIC test 2's spacings: the CPU runs the first two, a CUDA device all three
+SPHERIC_SPACINGS_CPU = (0.04, 0.03)
+SPHERIC_SPACINGS_GPU = (0.04, 0.03, 0.02)
+
+
+def _plan_spheric(quick: bool, device: str = "cpu") -> list[Config]:
+    if quick:
+        return [Config(SPHERIC_SPACINGS_CPU[0], "pcisph")]
+    out = []
+    for d in SPHERIC_SPACINGS_GPU if device.startswith("cuda") else SPHERIC_SPACINGS_CPU:
+        out += [Config(d, "pcisph"), Config(d, "pcisph", hermite=True, turbulence="on", group="method+turb")]
+    return out
 
 
 def _plan_hydrostatic(quick: bool) -> list[Config]:
@@ -308,6 +346,37 @@ CASES: dict[str, Case] = {
         "A negative dissipation ratio means the energy grows (confinement adds more than SPH dissipates).",
         derive=lambda series: _validation().tgv3d_metrics(series["times"], series["energy"]),
     ),
+    "spheric_test2": Case(
+        name="spheric_test2",
+        title=f"SPHERIC test 2: dam break against a box (3.22 x 1 x 1 m tank, 0.55 m column), t <= {spheric.FULL_T_END:g} s",
+        reference="Kleefsman et al. 2005 (MARIN experiment): water heights H1-H4, pressure P1 on the box",
+        error_key="gauge_error_mean",
+        error_label="mean over 4 gauges of mean |h - h_exp| / 0.55 m, t <= 2.5 s",
+        columns=(
+            ("gauge_error_mean", "gauge error (mean)", "pct"),
+            ("gauge_error_H1", "H1 x=1.456", "pct"),
+            ("gauge_error_H2", "H2 x=0.960", "pct"),
+            ("gauge_error_H3", "H3 x=0.464 (behind box)", "pct"),
+            ("gauge_error_H4", "H4 x=2.606 (reservoir)", "pct"),
+            ("arrival_error_H1", "H1 arrival dt [s]", "+.3f"),
+            ("arrival_error_H2", "H2 arrival dt [s]", "+.3f"),
+            ("arrival_error_H3", "H3 arrival dt [s]", "+.3f"),
+            ("p1_peak", "P1 peak [Pa]", ".0f"),
+            ("p1_peak_error", "P1 peak error", "spct"),
+            ("p1_peak_time_error", "P1 peak dt [s]", "+.3f"),
+        ),
+        level_name=_spacing_name,
+        run=_run_spheric,
+        plan=_plan_spheric,
+        device_plan=_plan_spheric,
+        notes=(f"Gauge level: top of the continuous water column within 2 d of the gauge line (bins of d from the floor, "
+               f"up to the first empty bin); arrival: first time h > {spheric.ARRIVAL_THRESHOLD:g} m, the same rule for the "
+               "experiment (H1 0.250 s, H2 0.406 s, H3 0.933 s); P1: Shepard kernel mean of the fluid pressure within H of "
+               "the probe point in front of the face, sampled every 10 ms; experiment's peak 11,239 Pa at 0.415 s (10 ms mean: "
+               "10,112 Pa at 0.419 s). Errors: pipelines/bench/spheric.py. Conventional = PCISPH, LF, turb off; "
+               "method = the scene's Hermite + three scales."),
+        derive=lambda series: spheric.compare(series),
+    ),
 }
 
 
@@ -327,14 +396,16 @@ def _validation():
     return validation
 
 
-_SERIES_KEYS = {"times", "ke_ratio", "T", "Z", "l2", "energy", "energy_dns", "dissipation", "dissipation_dns", "profile_y", "profile_u", "profile_u_exact"}
+_SERIES_KEYS = {"times", "ke_ratio", "T", "Z", "l2", "energy", "energy_dns", "dissipation", "dissipation_dns", "profile_y", "profile_u", "profile_u_exact",
+                *spheric.SERIES_KEYS}
 
 
-def run_case(case: Case, *, quick: bool, device: str, log=print) -> dict:
+def run_case(case: Case, *, quick: bool, device: str, log=print, on_run: Optional[Callable[[dict], None]] = None) -> dict:
+    """Every configuration of ``case``; ``on_run(partial)`` after each one (the case's result so far), so a long case keeps what it has."""
     from turbsph.solver.simulation import SimulationError
 
     runs = []
-    for cfg in case.plan(quick):
+    for cfg in case.configs(quick, device):
         label = cfg.label(case.level_name(cfg.level))
         load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
         t0 = time.perf_counter()
@@ -362,6 +433,12 @@ def run_case(case: Case, *, quick: bool, device: str, log=print) -> dict:
             log(f"  {case.name}: {label}: {case.error_key} = {entry['error']:.4g}, {entry['wall_seconds']:.1f} s wall, {entry['cpu_seconds']:.1f} s CPU, {entry['steps']} steps, {entry['particles']} particles")
         else:
             log(f"  {case.name}: {label}: {entry['status']}: {entry['message'][:160]}")
+        if on_run is not None:
+            on_run(_case_result(case, runs))
+    return _case_result(case, runs)
+
+
+def _case_result(case: Case, runs: list) -> dict:
     return {
         "title": case.title,
         "reference": case.reference,
@@ -390,16 +467,6 @@ def rederive(result: dict) -> None:
             r["metrics"].pop("energy_error_abs", None)
             r["error"] = r["metrics"][spec.error_key]
 
-
-def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
-    """Indices of the points no other point beats in both time and error (ascending time)."""
-    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
-    front, best = [], math.inf
-    for i in order:
-        if points[i][1] < best:
-            front.append(i)
-            best = points[i][1]
-    return front
 
 
 # ----------------------------------------------------------------------------------------
@@ -443,174 +510,6 @@ def markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-_GROUP_STYLE = {
-    "spacing": ("tab:blue", "o"),
-    "method": ("tab:orange", "s"),
-    "hermite": ("tab:green", "^"),
-    "turbulence": ("tab:red", "v"),
-    "method+turb": ("tab:purple", "D"),
-    "cfl": ("tab:brown", "P"),
-    "support": ("tab:gray", "X"),
-}
-
-
-def plot_pareto(result: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
-    cases = [(n, c) for n, c in result["cases"].items() if any(r["status"] == "ok" for r in c["runs"])]
-    n = max(len(cases), 1)
-    ncol = min(n, 3)
-    nrow = math.ceil(n / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(5.6 * ncol, 4.4 * nrow), squeeze=False)
-    for ax in axes.flat[n:]:
-        ax.axis("off")
-    for ax, (name, case) in zip(axes.flat, cases):
-        ok = [r for r in case["runs"] if r["status"] == "ok"]
-        pts = [(max(r["cpu_seconds"], 1e-3), max(r["error"], 1e-6)) for r in ok]
-        seen = set()
-        for r, (t, e) in zip(ok, pts):
-            group = r["config"]["group"]
-            if r["config"]["method"] != ("pcisph" if name == "surge_front" else "wcsph") and group == "spacing":
-                group = "method"
-            colour, marker = _GROUP_STYLE.get(group, ("black", "o"))
-            ax.scatter([t], [e], c=colour, marker=marker, s=46, label=None if group in seen else group, zorder=3, edgecolors="black", linewidths=0.4)
-            seen.add(group)
-            ax.annotate(_short_label(r), (t, e), fontsize=6.5, xytext=(3, 3), textcoords="offset points")
-        front = pareto_front(pts)
-        if front:
-            fx = [pts[i][0] for i in front]
-            fy = [pts[i][1] for i in front]
-            sx, sy = [fx[0]], [fy[0]]
-            for x, y in zip(fx[1:], fy[1:]):
-                sx += [x, x]
-                sy += [sy[-1], y]
-            ax.plot(sx, sy, "-", color="black", lw=1.0, alpha=0.7, label="Pareto front", zorder=2)
-        unstable = [r for r in case["runs"] if r["status"] != "ok"]
-        if unstable:
-            ax.text(0.02, 0.02, "unstable: " + "; ".join(_short_label(r) for r in unstable), transform=ax.transAxes, fontsize=6.5, color="tab:red", va="bottom")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        for axis in (ax.xaxis, ax.yaxis):  # labels at 1, 2, 5 x 10^k only: no overlapping minor labels
-            axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
-            axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
-            axis.set_minor_formatter(NullFormatter())
-        ax.set_xlabel("run time [CPU s]")
-        ax.set_ylabel(case["error_label"], fontsize=8)
-        ax.set_title(name.replace("_", " "), fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6.5, loc="best")
-    fig.suptitle(f"turbsph accuracy vs run time ({result['hardware']['cpu']}, Warp CPU, {result['created'][:10]})", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def _short_label(r: dict) -> str:
-    c = r["config"]
-    lab = r["label"].split(",")[0]
-    bits = [lab]
-    if c["group"] in ("method",) or c["method"] == "pcisph":
-        bits.append(c["method"][:2].upper())
-    if c["hermite"]:
-        bits.append("H")
-    if c["turbulence"] != "off":
-        bits.append("T" if c["turbulence"] == "on" else "T" + c["turbulence"][0].upper())
-    if c["cfl"] != 0.4:
-        bits.append(f"cfl{c['cfl']:g}")
-    if c.get("support_factor", 2.0) != 2.0:
-        bits.append(f"H={c['support_factor']:g}d")
-    return " ".join(bits)
-
-
-def _colours(plt) -> list:
-    """20 distinguishable line colours: tab20's dark shades, then its light ones."""
-    return [plt.cm.tab20(i) for i in range(0, 20, 2)] + [plt.cm.tab20(i) for i in range(1, 20, 2)]
-
-
-def plot_tgv3d(result: dict, path: Path) -> bool:
-    case = result["cases"].get("taylor_green_3d")
-    if not case or not any(r["status"] == "ok" for r in case["runs"]):
-        return False
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    load_tgv3d_reference = _validation().load_tgv3d_reference
-
-    ref = load_tgv3d_reference()
-    t_max = max(max(r["series"]["times"]) for r in case["runs"] if r["status"] == "ok")
-    sel = ref[:, 0] <= t_max + 1e-9
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6))
-    for a in (a1, a2):
-        a.set_prop_cycle(color=_colours(plt))
-    a1.plot(ref[sel, 0], ref[sel, 1], "k-", lw=2.5, label="DNS 512^3")
-    a2.plot(ref[sel, 0], ref[sel, 2], "k-", lw=2.5, label="DNS 512^3")
-    for r in case["runs"]:
-        if r["status"] != "ok":
-            continue
-        t = np.array(r["series"]["times"])
-        a1.plot(t, r["series"]["energy"], lw=1.2, label=_short_label(r))
-        a2.plot(t, r["series"]["dissipation"], lw=1.0, label=_short_label(r))
-    a1.set_xlabel("t [L/U0]")
-    a1.set_ylabel("kinetic energy E")
-    a2.set_xlabel("t [L/U0]")
-    a2.set_ylabel("dissipation rate -dE/dt")
-    a2.set_yscale("symlog", linthresh=1e-3)
-    for a in (a1, a2):
-        a.grid(alpha=0.3)
-        a.legend(fontsize=6.5, ncol=2)
-    fig.suptitle("3D Taylor-Green vortex, Re 1600: SPH against the spectral DNS", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
-
-
-def plot_poiseuille(result: dict, path: Path) -> bool:
-    case = result["cases"].get("poiseuille")
-    if not case or not any(r["status"] == "ok" for r in case["runs"]):
-        return False
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
-    ax.set_prop_cycle(color=_colours(plt))
-    first = True
-    for r in case["runs"]:
-        if r["status"] != "ok":
-            continue
-        s = r["series"]
-        if first:
-            import numpy as np
-
-            poiseuille_profile = _validation().poiseuille_profile
-
-            m = r["metrics"]
-            D, c0 = m["half_width"], m["centre"]
-            y = np.linspace(c0 - D, c0 + D, 201)
-            kw = dict(force=m["force"], nu=m["viscosity"], half_width=D)
-            ax.plot(poiseuille_profile(y - c0, s["times"][-1], **kw), y, "k-", lw=2.5, label=f"series solution, t = {s['times'][-1]:g} s")
-            ax.plot(poiseuille_profile(y - c0, math.inf, **kw), y, "k--", lw=1, label="steady")
-            first = False
-        ax.plot(s["profile_u"], s["profile_y"], ".-", lw=0.8, ms=3, label=_short_label(r))
-    ax.set_xlabel("u_x [m/s] (layer mean)")
-    ax.set_ylabel("y [m]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=6.5)
-    ax.set_title("Poiseuille start-up at t = 0.5 D^2/nu", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
-
 
 def write_outputs(result: dict, out: Path) -> list[Path]:
     """accuracy.json, accuracy.md and the plots in ``out``; the paths written."""
@@ -621,6 +520,8 @@ def write_outputs(result: dict, out: Path) -> list[Path]:
         paths.append(out / "tgv3d_energy.png")
     if plot_poiseuille(result, out / "poiseuille_profile.png"):
         paths.append(out / "poiseuille_profile.png")
+    if plot_spheric(result, out / "spheric_gauges.png"):
+        paths.append(out / "spheric_gauges.png")
     return paths
 
 
@@ -677,7 +578,11 @@ def run(args: argparse.Namespace, log=None) -> int:
     t0 = time.perf_counter()
     for name in names:
         log(f"case {name} ...")
-        result["cases"][name] = run_case(CASES[name], quick=args.quick, device=device, log=log)
+        def keep(partial: dict, name: str = name) -> None:  # after every configuration: a long sweep keeps what it has
+            result["cases"][name] = partial
+            write_outputs(result, out)
+
+        result["cases"][name] = run_case(CASES[name], quick=args.quick, device=device, log=log, on_run=keep)
         result["total_seconds"] = time.perf_counter() - t0
         write_outputs(result, out)  # after every case: a long sweep keeps what it has
     for p in write_outputs(result, out):
