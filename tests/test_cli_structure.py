@@ -39,14 +39,14 @@ def test_every_subcommand_comes_from_the_command_table():
 
     Broken on purpose (``figure`` registered outside the table): fails.
     """
-    from turbsph.pipelines import cli
+    from turbsph.pipelines import cli, errors
 
     parser = cli.build_parser()
     verbs = next(a for a in parser._actions if a.dest == "command").choices
     assert list(verbs) == list(cli.COMMANDS) == ["run", "bench", "figure", "analyze", "surface"]
     with pytest.raises(cli.CliError) as caught:
         cli.COMMANDS["figure"][1](parser.parse_args(["figure", "figure5", str(REPO / "no_such_run")]))
-    assert caught.value.code == cli.EXIT_BAD_INPUT and "no such run folder" in str(caught.value)
+    assert caught.value.code == errors.EXIT_BAD_INPUT and "no such run folder" in str(caught.value)
 
 
 def test_figure_error_under_python_m_is_one_line():
