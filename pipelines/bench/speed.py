@@ -1,7 +1,8 @@
 """Speed: steps/s and particle-steps/s on a device, after warm-up, synchronised.
 
-    turbsph bench speed [--sizes 24k,250k,1M,4M] [--variants conventional,method] [--device cuda]
-        [--loops graph,host] [--profile] [--json FILE] [--markdown FILE]     # the dam-break size sweep
+    turbsph bench speed [--sizes 24k,250k,1M,4M | --spacings 0.04,0.03,0.02] [--scene SCENE]
+        [--variants conventional,method] [--device cuda] [--loops graph,host] [--profile]
+        [--json FILE] [--markdown FILE]                                       # the size sweep (default: the dam break)
     turbsph bench frames SCENE [--variants scene|conventional,method] [--frames 5] [--warmup 1]
         [--set k=v ...] [--json FILE] [--label NAME]                          # whole frames (Table 1's definition)
 
@@ -14,6 +15,18 @@ breakdown's sum is larger than the unprofiled step) and the frame snapshot
 stepping thread; the VTK write runs on a background thread). Memory per
 particle is the Warp memory pool's high-water mark over the particle capacity
 on CUDA, and the allocation estimate on the CPU. Compilation is excluded.
+
+``--spacings`` runs the scene at the given particle spacings instead of scaling it to ``--sizes``
+(``--scene sample_scenes/spheric_test2.toml --spacings 0.04,0.03,0.02``: the SPHERIC rows).
+
+Every row also gives the neighbourhoods the timed steps walked: the mean length of the fluid-fluid lists
+(the particle itself included, as the density sum includes it) and of the fluid-boundary lists, read from
+the last timed step's lists; ``pair_interactions_per_second`` = (fluid + boundary neighbours per particle)
+x particle-steps/s, the pairs of ONE walk over both lists per step. A step walks them several times (the
+density, the forces, two walks per PCISPH iteration, the vorticity passes), so this is a rate per walk, not
+the total pair evaluations. ``wall_seconds_per_simulated_second`` = wall seconds / simulated seconds of the
+timed steps (their mean dt: ``mean_dt``); the steps run free (no frame-time clamp), from the lattice start
+unless ``--settle-frames``.
 
 ``frames`` runs whole frames (cell sorting and instant-kernel regeneration
 included, no output written): seconds per frame = stepping wall time / frames,
@@ -39,6 +52,7 @@ from .common import (
     log,
     markdown_table,
     parse_choices,
+    parse_floats,
     parse_sizes,
     resolve_device,
     scene_argument,
@@ -55,14 +69,19 @@ LOOPS = {"auto": None, "graph": True, "host": False}
 # ------------------------------------------------------------------ the sweep
 
 
-def time_steps(sim, *, warmup_steps: int, batch: int, min_seconds: float) -> tuple[int, float]:
-    """Run ``warmup_steps``, then batches of ``batch`` steps until ``min_seconds``; (steps, seconds), synchronised."""
+def time_steps(sim, *, warmup_steps: int, batch: int, min_seconds: float, simulated: list | None = None) -> tuple[int, float]:
+    """Run ``warmup_steps``, then batches of ``batch`` steps until ``min_seconds``; (steps, seconds), synchronised.
+
+    ``simulated``: when given, the simulated seconds of the timed steps are appended to it (two host reads
+    outside the timed span).
+    """
     import warp as wp
 
     sim.run_steps(warmup_steps)
     sim.run_steps(warmup_steps)  # the graph path captures on its second call
     wp.synchronize_device(sim.device)
     sim.reset_stats()
+    t_start = sim.time if simulated is not None else 0.0
     steps, t0 = 0, time.perf_counter()
     while True:
         sim.run_steps(batch)
@@ -70,13 +89,31 @@ def time_steps(sim, *, warmup_steps: int, batch: int, min_seconds: float) -> tup
         wp.synchronize_device(sim.device)
         seconds = time.perf_counter() - t0
         if seconds >= min_seconds:
+            if simulated is not None:
+                simulated.append(sim.time - t_start)
             return steps, seconds
 
 
-def measure_size(scene_path, *, target: int, variant: str, device: str, warmup_steps: int, batch: int,
+def neighbor_counts(sim) -> dict:
+    """Mean neighbours per fluid particle in the current lists: fluid-fluid (self included) and fluid-boundary.
+
+    Reads the Simulation's list counts (``fluid_nb`` and ``boundary.lists``; read only, one host copy each).
+    """
+    n = sim.particle_count
+    if n == 0:
+        return {"neighbors_fluid_per_particle": 0.0, "neighbors_boundary_per_particle": 0.0}
+    fluid = sim.fluid_nb.lists.count.numpy()[:n]
+    boundary = sim.boundary.lists.count.numpy()[:n] if sim.boundary_count else None
+    return {
+        "neighbors_fluid_per_particle": float(fluid.mean()),
+        "neighbors_boundary_per_particle": float(boundary.mean()) if boundary is not None else 0.0,
+    }
+
+
+def measure_size(scene_path, *, target: int | None, variant: str, device: str, warmup_steps: int, batch: int,
                  min_seconds: float, profile: bool, overrides=(), graph=None, settle_frames: int = 0,
-                 neighbor_layout: str | None = None, block_dim: int = 256) -> dict:
-    """One row of the sweep: the scene at ``target`` particles, conventional or the full method.
+                 neighbor_layout: str | None = None, block_dim: int = 256, spacing: float | None = None) -> dict:
+    """One row of the sweep: the scene at ``target`` particles (or at ``spacing``), conventional or the full method.
 
     ``settle_frames``: whole frames run first (cell sorting, kernel regeneration included), so that the
     timed steps start from a flow that has mixed instead of the lattice start.
@@ -86,7 +123,8 @@ def measure_size(scene_path, *, target: int, variant: str, device: str, warmup_s
     from turbsph.solver.scene import load_scene
     from turbsph.solver.simulation import Simulation
 
-    spacing, _ = spacing_for_count(scene_path, target, overrides)
+    if spacing is None:
+        spacing, _ = spacing_for_count(scene_path, target, overrides)
     extra = [*overrides, f"particles.spacing={spacing}", *(CONVENTIONAL if variant == "conventional" else ())]
     scene = load_scene(scene_path, extra)
     dev = wp.get_device(device)
@@ -98,8 +136,10 @@ def measure_size(scene_path, *, target: int, variant: str, device: str, warmup_s
     for _ in range(settle_frames):
         sim.advance_frame()
     sim.begin_free_run()  # no frame-time clamp; instant kernels exist (else the large scale has nothing to do and looks free)
-    steps, seconds = time_steps(sim, warmup_steps=warmup_steps, batch=batch, min_seconds=min_seconds)
+    simulated: list[float] = []
+    steps, seconds = time_steps(sim, warmup_steps=warmup_steps, batch=batch, min_seconds=min_seconds, simulated=simulated)
     stats = sim.reset_stats()
+    neighbours = neighbor_counts(sim)  # the lists of the last timed step
     n = sim.particle_count
     capacity = sim.capacity
     if pooled:
@@ -121,6 +161,12 @@ def measure_size(scene_path, *, target: int, variant: str, device: str, warmup_s
         "neighbor_layout": sim.neighbor_layout,
         "block_dim": sim.block_dim,
         "simulated_seconds": sim.time,
+        **neighbours,
+        "pair_interactions_per_second": (neighbours["neighbors_fluid_per_particle"] + neighbours["neighbors_boundary_per_particle"]) * steps * n / seconds,
+        "support_radius": sim.model.support,
+        "timed_simulated_seconds": simulated[0],
+        "mean_dt": simulated[0] / steps,
+        "wall_seconds_per_simulated_second": seconds / simulated[0] if simulated[0] > 0 else None,
     }
     if profile:
         sim.profile = True
@@ -175,15 +221,20 @@ def sweep_markdown(rows) -> str:
     body = []
     for r in rows:
         if "error" in r:
-            body.append([r["variant"], r.get("loop", ""), "", "", f"{r['target']:,} (target)", f"failed: {r['error'][:120]}", "", "", "", "", ""])
+            size = f"{r['target']:,} (target)" if r.get("target") else f"d = {r.get('spacing')} m"
+            body.append([r["variant"], r.get("loop", ""), "", "", size, "", f"failed: {r['error'][:120]}"] + [""] * 9)
             continue
         snap = f"{r['frame_sync_ms']:.1f} / {r['snapshot_call_ms']:.2f} / {r['snapshot_stall_ms']:.1f}" if "snapshot_call_ms" in r else ""
+        wps = r.get("wall_seconds_per_simulated_second")
         body.append([r["variant"], "graph" if r.get("graph") else "host", r["method"], r["device_name"], f"{r['fluid_particles']:,}",
-                     f"{r['ms_per_step']:.3f}", f"{r['steps_per_second']:,.1f}", f"{r['particle_steps_per_second']:.3e}",
+                     f"{1e3 * r['spacing']:.4g}", f"{r['ms_per_step']:.3f}", f"{r['steps_per_second']:,.1f}", f"{r['particle_steps_per_second']:.3e}",
+                     f"{r['neighbors_fluid_per_particle']:.1f} / {r['neighbors_boundary_per_particle']:.1f}",
+                     f"{r['pair_interactions_per_second']:.3e}", f"{1e3 * r['mean_dt']:.3f}", f"{wps:,.1f}" if wps else "-",
                      f"{r['pressure_iterations_per_step']:.2f}", f"{r['bytes_per_particle']:,.0f}", snap])
     table = markdown_table(
-        ["variant", "loop", "solver", "device", "particles", "ms/step", "steps/s", "particle-steps/s", "PCISPH iter/step",
-         "bytes/particle", "frame ms: sync / async call / stall"], body, "lllllrrrrrr")
+        ["variant", "loop", "solver", "device", "particles", "d [mm]", "ms/step", "steps/s", "particle-steps/s",
+         "neighbours/particle fluid / boundary", "pairs/s (one walk per step)", "mean dt [ms]", "wall s / simulated s",
+         "PCISPH iter/step", "bytes/particle", "frame ms: sync / async call / stall"], body, "llllrrrrrrrrrrrr")
     profiled = [r for r in rows if r.get("pass_ms_per_step")]  # failed rows have none
     if not profiled:
         return table
@@ -197,6 +248,7 @@ def sweep_markdown(rows) -> str:
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--scene", default=DEFAULT_SWEEP_SCENE, help=f"scene to scale (default {DEFAULT_SWEEP_SCENE}, installed with turbsph)")
     ap.add_argument("--sizes", default="24k,250k,1M,4M", help="target fluid particle counts (default 24k,250k,1M,4M)")
+    ap.add_argument("--spacings", default="", help="particle spacings [m] to run instead of --sizes, e.g. 0.04,0.03,0.02")
     ap.add_argument("--variants", default="conventional,method", help="conventional (turbulence off) and/or method (the scene's turbulence)")
     ap.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     ap.add_argument("--loops", default="auto", help="auto (the device's default), graph (captured step graphs), host (host loop), or a list: graph,host")
@@ -221,7 +273,11 @@ def run_sweep(args) -> int:
     device = resolve_device(args.device)
     scene = scene_argument(args.scene)
     check_scene(scene, args.overrides)
-    sizes = parse_sizes(args.sizes)
+    spacings = parse_floats("--spacings", args.spacings)
+    if any(not (d > 0) for d in spacings):
+        raise bad_input(f"--spacings {args.spacings!r}: every spacing must be > 0")
+    # (target, spacing) per size: a target count scaled to, or a spacing as given
+    sizes = [(None, d) for d in spacings] if spacings else [(t, None) for t in parse_sizes(args.sizes)]
     variants = parse_choices("--variants", args.variants, ("conventional", "method"))
     loops = parse_choices("--loops", args.loops, tuple(LOOPS))
     if args.settle_frames < 0:
@@ -235,21 +291,23 @@ def run_sweep(args) -> int:
     result = {"benchmark": "speed", "hardware": hardware(device), "source": source_version(), "date": time.strftime("%Y-%m-%d"),
               "scene": str(args.scene), "rows": []}
     rows = result["rows"]
-    for target in sizes:
+    for target, spacing in sizes:
         for variant, loop in [(v, lp) for v in variants for lp in loops]:
             try:
                 r = measure_size(scene, target=target, variant=variant, device=device, warmup_steps=args.warmup_steps, batch=args.batch,
                                  min_seconds=args.min_seconds, profile=args.profile and loop != "graph", overrides=args.overrides,
                                  graph=LOOPS[loop], settle_frames=args.settle_frames,
                                  neighbor_layout=None if args.neighbor_layout == "auto" else args.neighbor_layout,
-                                 block_dim=args.block_dim)
+                                 block_dim=args.block_dim, spacing=spacing)
             except (SimulationError, MemoryError, SceneError) as err:  # one size failing keeps the sweep going, and says why
-                log(f"{variant:12s} {target:>10,} particles  failed: {err}")
-                rows.append({"variant": variant, "loop": loop, "target": target, "error": " ".join(str(err).split())})
+                size = f"{target:>10,} particles" if target else f"d = {spacing} m"
+                log(f"{variant:12s} {size}  failed: {err}")
+                rows.append({"variant": variant, "loop": loop, "target": target, "spacing": spacing, "error": " ".join(str(err).split())})
                 continue
             rows.append(r)
             log(f"{variant:12s} {'graph' if r['graph'] else 'host':5s} {r['fluid_particles']:>10,} particles  {r['ms_per_step']:9.3f} ms/step  "
-                f"{r['particle_steps_per_second']:.3e} particle-steps/s  {r['bytes_per_particle']:,.0f} B/particle")
+                f"{r['particle_steps_per_second']:.3e} particle-steps/s  {r['neighbors_fluid_per_particle']:.1f}+{r['neighbors_boundary_per_particle']:.1f} "
+                f"neighbours  {r['bytes_per_particle']:,.0f} B/particle")
             if args.json:  # after every row: a later size that runs out of time or memory keeps the earlier ones
                 write_json(args.json, result)
     if args.json:
