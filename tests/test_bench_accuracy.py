@@ -132,3 +132,17 @@ def test_poiseuille_start_up_matches_the_series_solution():
     assert np.allclose(prof, prof[::-1], atol=0.02 * prof.max())  # symmetric about the centre line
     half = prof[:10]
     assert (np.diff(half) > 0).all()  # rises monotonically from the wall to the centre
+
+
+def test_levels_select_configurations(tmp_path):
+    """``--levels`` keeps the configurations at those levels; a level no configuration has is a one-line error (exit 2)."""
+    parse = lambda argv: ba.add_arguments(__import__("argparse").ArgumentParser()).parse_args(argv)  # noqa: E731
+    with pytest.raises(CliError, match="no configuration of spheric_test2 is at these levels") as bad:
+        ba.run(parse(["--cases", "spheric_test2", "--levels", "0.5", "--out", str(tmp_path)]), log=lambda s: None)
+    assert bad.value.code == 2
+    with pytest.raises(CliError, match="--levels 'fine'"):
+        ba.run(parse(["--cases", "spheric_test2", "--levels", "fine", "--out", str(tmp_path)]), log=lambda s: None)
+    seen = []
+    case = ba.dataclasses.replace(ba.CASES["surge_front"], run=lambda cfg, quick, device: seen.append(cfg.level) or {"ko1996": 0.1, "wall_seconds": 1.0, "cpu_seconds": 1.0, "steps": 1, "particles": 1})
+    result = ba.run_case(case, quick=False, device="cpu", log=lambda s: None, levels=[0.01])
+    assert seen and set(seen) == {0.01} and len(result["runs"]) == len(seen)

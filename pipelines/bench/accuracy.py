@@ -1,7 +1,7 @@
 """Accuracy benchmark: run time against error for every validation case and a set of solver settings.
 
     turbsph bench accuracy [--cases hydrostatic,taylor_green_2d,surge_front,poiseuille,taylor_green_3d,spheric_test2]
-        [--quick] [--out DIR] [--device cpu] [--replot]
+        [--quick] [--levels 0.02,...] [--out DIR] [--device cpu] [--replot]
 
 For each case (``pipelines/validation.py``) a plan of configurations is run: a particle-spacing ladder
 for WCSPH and PCISPH, and at the case's base spacing plain leap-frog vs Hermite
@@ -21,6 +21,7 @@ al. 2005; estimators and errors in pipelines/bench/spheric.py) runs the conventi
 method at d = 40 and 30 mm on the CPU, and also at 20 mm on a CUDA device (``--device cuda``).
 
 ``--quick`` runs the coarsest level and one variant of each case over a shorter time (the tests use it).
+``--levels`` keeps only the configurations at the given levels (e.g. ``--levels 0.02``: a device's finest spacing).
 A configuration that goes unstable is recorded with ``status = "unstable"`` and its message, and the
 sweep goes on (an unstable configuration is a result). A configuration that fails otherwise (an error,
 a missing scene or reference file, a non-finite error measure) is recorded with ``status = "failed"``.
@@ -42,7 +43,7 @@ from typing import Callable, Optional, Sequence
 
 from . import spheric
 from .accuracy_plots import pareto_front, plot_pareto, plot_poiseuille, plot_spheric, plot_tgv3d
-from .common import bad_input, exit_status, fmt, hardware, log as _stderr, resolve_device, source_version, write_json
+from .common import bad_input, exit_status, fmt, hardware, log as _stderr, parse_floats, resolve_device, source_version, write_json
 
 __all__ = ["CASES", "SCHEMA", "Config", "Case", "run", "run_case", "add_arguments", "markdown", "write_outputs", "failed_runs", "pareto_front"]
 
@@ -400,12 +401,17 @@ _SERIES_KEYS = {"times", "ke_ratio", "T", "Z", "l2", "energy", "energy_dns", "di
                 *spheric.SERIES_KEYS}
 
 
-def run_case(case: Case, *, quick: bool, device: str, log=print, on_run: Optional[Callable[[dict], None]] = None) -> dict:
-    """Every configuration of ``case``; ``on_run(partial)`` after each one (the case's result so far), so a long case keeps what it has."""
+def run_case(case: Case, *, quick: bool, device: str, log=print, on_run: Optional[Callable[[dict], None]] = None,
+             levels: Optional[Sequence[float]] = None) -> dict:
+    """Every configuration of ``case`` (only those at ``levels`` when given); ``on_run(partial)`` after each one (the case's
+    result so far), so a long case keeps what it has."""
     from turbsph.solver.simulation import SimulationError
 
     runs = []
-    for cfg in case.configs(quick, device):
+    configs = case.configs(quick, device)
+    if levels:
+        configs = [c for c in configs if any(math.isclose(c.level, lv, rel_tol=1e-9) for lv in levels)]
+    for cfg in configs:
         label = cfg.label(case.level_name(cfg.level))
         load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
         t0 = time.perf_counter()
@@ -538,6 +544,7 @@ def failed_runs(result: dict) -> list[str]:
 def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated cases (default all: {','.join(CASES)})")
     ap.add_argument("--quick", action="store_true", help="coarsest level, one or two configurations, shorter simulated time")
+    ap.add_argument("--levels", default="", help="run only the configurations at these levels (spacings in m, or n for n^3), e.g. 0.02")
     ap.add_argument("--out", default="runs/bench_accuracy", help="output folder (default runs/bench_accuracy)")
     ap.add_argument("--device", default="cpu", help="Warp device (default cpu: the committed results are CPU runs)")
     ap.add_argument("--replot", action="store_true", help="rewrite the table and plots from DIR/accuracy.json without running")
@@ -564,7 +571,10 @@ def run(args: argparse.Namespace, log=None) -> int:
     unknown = [c for c in names if c not in CASES]
     if unknown or not names:
         raise bad_input(f"bench accuracy: unknown case {unknown[0] if unknown else '(none)'}; known: {', '.join(CASES)}")
+    levels = parse_floats("--levels", args.levels)
     device = resolve_device(args.device)
+    if levels and not any(math.isclose(c.level, lv, rel_tol=1e-9) for n in names for c in CASES[n].configs(args.quick, device) for lv in levels):
+        raise bad_input(f"bench accuracy --levels {args.levels}: no configuration of {', '.join(names)} is at these levels{' with --quick' if args.quick else ''}")
     result = {
         "schema": SCHEMA,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -572,7 +582,8 @@ def run(args: argparse.Namespace, log=None) -> int:
         "device": device,
         "hardware": hardware(device),
         "source": source_version(),
-        "command": "turbsph bench accuracy" + (" --quick" if args.quick else "") + (f" --cases {args.cases}" if args.cases != ",".join(CASES) else ""),
+        "command": "turbsph bench accuracy" + (" --quick" if args.quick else "") + (f" --cases {args.cases}" if args.cases != ",".join(CASES) else "")
+        + (f" --levels {args.levels}" if levels else "") + (f" --device {args.device}" if args.device != "cpu" else ""),
         "cases": {},
     }
     t0 = time.perf_counter()
@@ -582,7 +593,7 @@ def run(args: argparse.Namespace, log=None) -> int:
             result["cases"][name] = partial
             write_outputs(result, out)
 
-        result["cases"][name] = run_case(CASES[name], quick=args.quick, device=device, log=log, on_run=keep)
+        result["cases"][name] = run_case(CASES[name], quick=args.quick, device=device, log=log, on_run=keep, levels=levels)
         result["total_seconds"] = time.perf_counter() - t0
         write_outputs(result, out)  # after every case: a long sweep keeps what it has
     for p in write_outputs(result, out):
