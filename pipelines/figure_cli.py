@@ -147,8 +147,8 @@ def _table1(args) -> list[Path]:
 
 
 def build_figure(args):
-    """The :class:`turbsph.pipelines.figures.FigureResult` a parsed ``figure`` command asks for (nothing written)."""
-    from . import analysis, figures
+    """The :class:`turbsph.pipelines.figure_layout.FigureResult` a parsed ``figure`` command asks for (nothing written)."""
+    from . import analysis, figures, surface_figures
 
     name = args.name
     if len(args.runs) != RUN_COUNTS[name]:
@@ -179,9 +179,9 @@ def build_figure(args):
         return figures.figure3(*series, labels=labels, bounds=domain, **options, **colour)
     obstacles = analysis.read_obstacles(args.runs[-1])
     if name == "figure7":
-        return figures.figure7(*series, labels=labels, domain=domain, obstacles=obstacles, **options)
+        return surface_figures.figure7(*series, labels=labels, domain=domain, obstacles=obstacles, **options)
     emitters = next((r["scene"].get("emitters", []) for r in records if r.get("scene")), [])
-    return figures.figure8(*series, labels=labels, domain=domain, obstacles=obstacles, emitters=emitters, **options)
+    return surface_figures.figure8(*series, labels=labels, domain=domain, obstacles=obstacles, emitters=emitters, **options)
 
 
 def _same_folder(a: str, b: str) -> bool:
@@ -193,12 +193,12 @@ def _same_folder(a: str, b: str) -> bool:
 
 def _default_frames(name: str, series: list) -> list[int]:
     """The paper's frames for figure ``name``, scaled to the shortest run's last frame where they do not exist (said on stderr)."""
-    from . import analysis, figures
+    from . import analysis, figure_layout
 
     last = min(max(analysis.frame_numbers(s), default=0) for s in series)
-    frames, scaled = figures.default_frames(name, last)
+    frames, scaled = figure_layout.default_frames(name, last)
     if scaled:
-        paper = ", ".join(map(str, figures.PAPER_FRAMES[name]))
+        paper = ", ".join(map(str, figure_layout.PAPER_FRAMES[name]))
         print(f"turbsph: {name}: the run's last frame is {last}; showing frames {', '.join(map(str, frames))} "
               f"(the paper's {paper} scaled to it; --frames chooses others)", file=sys.stderr)
     return frames

@@ -163,15 +163,15 @@ def check_not_blank(image: np.ndarray, *, minimum: float = 0.01) -> None:
 def test_panel_projection_is_the_renderers_world_to_display():
     import pyvista
 
-    from turbsph.pipelines import figures
+    from turbsph.pipelines import rendering
 
-    view = figures.view_orbit(((0, 0, 0), (1.0, 0.5, 0.3)), azimuth=-30, elevation=25, aspect=1.5)
+    view = rendering.view_orbit(((0, 0, 0), (1.0, 0.5, 0.3)), azimuth=-30, elevation=25, aspect=1.5)
     points = np.array([[0.1, 0.1, 0.1], [0.9, 0.4, 0.2], [0.5, 0.25, 0.15]])
-    panel = figures.render([figures.points_layer(points, color=(1.0, 0.0, 0.0), point_size=12)], view=view, window_size=(300, 200))
-    figures.headless_environment()
+    panel = rendering.render([rendering.points_layer(points, color=(1.0, 0.0, 0.0), point_size=12)], view=view, window_size=(300, 200))
+    rendering.headless_environment()
     plotter = pyvista.Plotter(off_screen=True, window_size=[300, 200])
     plotter.add_mesh(pyvista.PolyData(points))
-    figures.apply_view(plotter, view)
+    rendering.apply_view(plotter, view)
     plotter.render()
     renderer = plotter.renderer
     for point, (col, row, _) in zip(points, panel.project(points)):
@@ -185,12 +185,12 @@ def test_panel_projection_is_the_renderers_world_to_display():
 
 
 def test_water_surface_wraps_a_block_of_particles():
-    from turbsph.pipelines import figures
+    from turbsph.pipelines.surface_figures import water_surface
 
     d = 0.02
     grid = np.stack(np.meshgrid(*(np.arange(10) * d + d / 2,) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
     before = grid.copy()
-    surface = figures.water_surface(grid, spacing=d, values={"speed": grid[:, 0]})
+    surface = water_surface(grid, spacing=d, values={"speed": grid[:, 0]})
     assert np.array_equal(grid, before), "the input points were modified"
     lo, hi = np.array(surface.bounds[0::2]), np.array(surface.bounds[1::2])
     assert np.allclose(lo, 0.0, atol=0.5 * d) and np.allclose(hi, 10 * d, atol=0.5 * d), surface.bounds
@@ -207,7 +207,8 @@ def test_figure5_rows_share_a_range_and_red_is_the_largest_vorticity(runs, tmp_p
     from turbsph.vtk_io import read_series
 
     from turbsph.pipelines.analysis import series_path
-    from turbsph.pipelines.figures import point_size_for, shared_range
+    from turbsph.pipelines.figure_layout import shared_range
+    from turbsph.pipelines.rendering import point_size_for
 
     out = tmp_path / "fig5.png"
     result, png, written = figure_from_cli(["figure", "figure5", str(runs["method"]), "--frames", "1,2,3", "--out", str(out), "--pdf"])
@@ -234,7 +235,8 @@ def test_figure5_rows_share_a_range_and_red_is_the_largest_vorticity(runs, tmp_p
 
 def test_figure3_speed_side_by_side(runs, tmp_path):
     from turbsph.pipelines.analysis import read_run
-    from turbsph.pipelines.figures import point_size_for, shared_range
+    from turbsph.pipelines.figure_layout import shared_range
+    from turbsph.pipelines.rendering import point_size_for
 
     result, png, _ = figure_from_cli(["figure", "figure3", str(runs["conventional"]), str(runs["method"]), "--frames", "2,3",
                                       "--out", str(tmp_path / "fig3.png"), "--panel-size", "300x200"])
@@ -253,7 +255,7 @@ def test_figure3_speed_side_by_side(runs, tmp_path):
 
 def test_figure4_kernels_over_particles(runs, tmp_path):
     from turbsph.pipelines.analysis import read_run
-    from turbsph.pipelines.figures import pixels_per_metre, point_size_for
+    from turbsph.pipelines.rendering import pixels_per_metre, point_size_for
 
     result, png, _ = figure_from_cli(["figure", "figure4", str(runs["method"]), "--frames", "3", "--out", str(tmp_path / "fig4.png")])
     particles, kernels = read_run(runs["method"]).arrays(3), read_run(runs["method"], kernels=True)
@@ -301,7 +303,7 @@ def test_figure8_draws_obstacles_and_emitters_from_three_angles(runs):
     import pyvista
 
     from turbsph.pipelines.analysis import domain_bounds, read_run, run_record
-    from turbsph.pipelines.figures import figure8
+    from turbsph.pipelines.surface_figures import figure8
 
     domain = domain_bounds(run_record(runs["method"]))
     obstacle = pyvista.Sphere(radius=0.05, center=(0.65, 0.06, 0.12))
@@ -311,7 +313,7 @@ def test_figure8_draws_obstacles_and_emitters_from_three_angles(runs):
     assert len(result.panels) == 2 and all(len(row) == 3 for row in result.panels)
     views = [p.view for p in result.panels[0]]
     assert len({v.position for v in views}) == 3, "three camera angles"
-    from turbsph.pipelines.figures import pixels_per_metre
+    from turbsph.pipelines.rendering import pixels_per_metre
 
     frames = [read_run(runs[name]).arrays(i) for name in ("conventional", "method") for i in (1, 2, 3)]
     checked = {"obstacle": 0, "emitter": 0}
@@ -434,7 +436,7 @@ def test_default_frames_are_the_papers_scaled_to_the_run(runs, capsys):
     Broken on purpose (``_default_frames`` returning the paper's frames unscaled): figure5 failed with "no frame 87".
     """
     from turbsph.pipelines.figure_cli import _default_frames
-    from turbsph.pipelines.figures import default_frames
+    from turbsph.pipelines.figure_layout import default_frames
 
     assert default_frames("figure5", 150) == ([74, 99, 125, 150], True)
     assert default_frames("figure5", 200) == ([87, 117, 147, 177], False)
