@@ -55,3 +55,28 @@ def test_figure_error_under_python_m_is_one_line():
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr == "turbsph: error: no_such_run: no such run folder\n"
+
+
+CLI_PARTS = ["run_command", "run_arguments", "run_console", "run_folder", "run_resume", "run_signals", "surface_command",
+             "warp_setup", "cli_common", "figure_cli", "figures", "surface_figures", "rendering", "figure_layout"]
+
+
+@pytest.mark.parametrize("module", CLI_PARTS)
+def test_the_cli_parts_do_not_import_the_cli(module):
+    """Every module the CLI is made of imports without ``turbsph.pipelines.cli`` (the table imports them, never back).
+
+    Broken on purpose (``from turbsph.pipelines.cli import _Parser`` added to run_command): fails for run_command.
+    """
+    code = f"import sys, turbsph.pipelines.{module}; sys.exit(1 if 'turbsph.pipelines.cli' in sys.modules else 0)"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, f"turbsph.pipelines.{module} imports turbsph.pipelines.cli" + proc.stderr
+
+
+def test_no_cli_or_output_module_is_over_600_lines():
+    """``pipelines/*.py`` and ``vtk_io/*.py`` stay at most 600 lines (one responsibility a module).
+
+    Broken on purpose (the old 989-line cli.py restored): fails.
+    """
+    long = {str(p.relative_to(REPO)): n for p in [*REPO.glob("pipelines/*.py"), *REPO.glob("vtk_io/*.py")]
+            if (n := len(p.read_text().splitlines())) > 600}
+    assert not long, f"modules over 600 lines: {long}"
