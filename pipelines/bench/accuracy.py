@@ -349,33 +349,16 @@ CASES: dict[str, Case] = {
     ),
     "spheric_test2": Case(
         name="spheric_test2",
-        title=f"SPHERIC test 2: dam break against a box (3.22 x 1 x 1 m tank, 0.55 m column), t <= {spheric.FULL_T_END:g} s",
+        title=spheric.CASE_TITLE,
         reference="Kleefsman et al. 2005 (MARIN experiment): water heights H1-H4, pressure P1 on the box",
         error_key="gauge_error_mean",
         error_label="mean over 4 gauges of mean |h - h_exp| / 0.55 m, t <= 2.5 s",
-        columns=(
-            ("gauge_error_mean", "gauge error (mean)", "pct"),
-            ("gauge_error_H1", "H1 x=1.456", "pct"),
-            ("gauge_error_H2", "H2 x=0.960", "pct"),
-            ("gauge_error_H3", "H3 x=0.464 (behind box)", "pct"),
-            ("gauge_error_H4", "H4 x=2.606 (reservoir)", "pct"),
-            ("arrival_error_H1", "H1 arrival dt [s]", "+.3f"),
-            ("arrival_error_H2", "H2 arrival dt [s]", "+.3f"),
-            ("arrival_error_H3", "H3 arrival dt [s]", "+.3f"),
-            ("p1_peak", "P1 peak [Pa]", ".0f"),
-            ("p1_peak_error", "P1 peak error", "spct"),
-            ("p1_peak_time_error", "P1 peak dt [s]", "+.3f"),
-        ),
+        columns=spheric.CASE_COLUMNS,
         level_name=_spacing_name,
         run=_run_spheric,
         plan=_plan_spheric,
         device_plan=_plan_spheric,
-        notes=(f"Gauge level: top of the continuous water column within 2 d of the gauge line (bins of d from the floor, "
-               f"up to the first empty bin); arrival: first time h > {spheric.ARRIVAL_THRESHOLD:g} m, the same rule for the "
-               "experiment (H1 0.250 s, H2 0.406 s, H3 0.933 s); P1: Shepard kernel mean of the fluid pressure within H of "
-               "the probe point in front of the face, sampled every 10 ms; experiment's peak 11,239 Pa at 0.415 s (10 ms mean: "
-               "10,112 Pa at 0.419 s). Errors: pipelines/bench/spheric.py. Conventional = PCISPH, LF, turb off; "
-               "method = the scene's Hermite + three scales."),
+        notes=spheric.CASE_NOTES,
         derive=lambda series: spheric.compare(series),
     ),
 }

@@ -62,6 +62,30 @@ QUICK_T_END = 0.6
 
 SERIES_KEYS = ("times", *(f"level_{g}" for g in GAUGES), "p1")
 
+#: the bench accuracy case's title, table columns (metric key, column title, format) and notes
+CASE_TITLE = f"SPHERIC test 2: dam break against a box (3.22 x 1 x 1 m tank, 0.55 m column), t <= {FULL_T_END:g} s"
+CASE_COLUMNS = (
+    ("gauge_error_mean", "gauge error (mean)", "pct"),
+    ("gauge_error_H1", "H1 x=1.456", "pct"),
+    ("gauge_error_H2", "H2 x=0.960", "pct"),
+    ("gauge_error_H3", "H3 x=0.464 (behind box)", "pct"),
+    ("gauge_error_H4", "H4 x=2.606 (reservoir)", "pct"),
+    ("arrival_error_H1", "H1 arrival dt [s]", "+.3f"),
+    ("arrival_error_H2", "H2 arrival dt [s]", "+.3f"),
+    ("arrival_error_H3", "H3 arrival dt [s]", "+.3f"),
+    ("p1_peak", "P1 peak [Pa]", ".0f"),
+    ("p1_peak_error", "P1 peak error", "spct"),
+    ("p1_peak_time_error", "P1 peak dt [s]", "+.3f"),
+)
+CASE_NOTES = (
+    "Gauge level: top of the continuous water column within 2 d of the gauge line (bins of d from the floor, "
+    f"up to the first empty bin); arrival: first time h > {ARRIVAL_THRESHOLD:g} m, the same rule for the "
+    "experiment (H1 0.250 s, H2 0.406 s, H3 0.933 s); P1: Shepard kernel mean of the fluid pressure within H of "
+    "the probe point in front of the face, sampled every 10 ms; experiment's peak 11,239 Pa at 0.415 s (10 ms mean: "
+    "10,112 Pa at 0.419 s). Errors: pipelines/bench/spheric.py. Conventional = PCISPH, LF, turb off; "
+    "method = the scene's Hermite + three scales."
+)
+
 
 def _validation_dir() -> Path:
     return Path(os.environ.get("TURBSPH_VALIDATION_DIR") or Path(__file__).resolve().parents[1] / "data" / "validation")
