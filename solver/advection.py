@@ -15,6 +15,7 @@ import warp as wp
 from .kernels import cubic_grad_w, cubic_w
 from .model import SphParams
 from .neighbors import NeighborList, pair_vector
+from .passes import range_safe
 
 # health flag slots (device int array, read once per frame)
 FLAG_NONFINITE = 0
@@ -38,6 +39,7 @@ def wrap_periodic(xn: wp.vec3, p: SphParams) -> wp.vec3:
     return xn
 
 
+@range_safe
 @wp.kernel
 def extrapolate_velocity(
     v_half: wp.array(dtype=wp.vec3),
@@ -50,6 +52,7 @@ def extrapolate_velocity(
     u[i] = v_half[i] + (0.5 * dt_prev[0]) * accel_prev[i]
 
 
+@range_safe
 @wp.kernel
 def kick(
     v_half: wp.array(dtype=wp.vec3),
@@ -170,6 +173,7 @@ def choose_time_step(
     max_accel[0] = 0.0
 
 
+@range_safe
 @wp.kernel
 def particle_shift(
     x: wp.array(dtype=wp.vec3),
@@ -202,6 +206,7 @@ def particle_shift(
     shift[i] = s
 
 
+@range_safe
 @wp.kernel
 def apply_shift(x: wp.array(dtype=wp.vec3), shift: wp.array(dtype=wp.vec3), p: SphParams):
     i = wp.tid()

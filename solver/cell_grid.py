@@ -33,6 +33,8 @@ import math
 import numpy as np
 import warp as wp
 
+from .passes import range_safe
+
 
 @wp.struct
 class CellGridView:
@@ -106,6 +108,7 @@ def row_range(g: CellGridView, q: wp.vec3, r2: float, ky: int, kz: int) -> wp.ve
     return out
 
 
+@range_safe
 @wp.kernel
 def cell_keys(x: wp.array(dtype=wp.vec3), g: CellGridView, keys: wp.array(dtype=wp.int32), values: wp.array(dtype=wp.int32)):
     i = wp.tid()

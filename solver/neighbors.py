@@ -15,6 +15,7 @@ import warp as wp
 
 from .cell_grid import CellGrid, CellGridView, row_range, row_span
 from .model import BOUNDARY_SELF_NEIGHBORS_AT_2D, FLUID_NEIGHBORS_AT_2D, SphParams, list_capacity  # noqa: F401 (re-exported)
+from .passes import Launcher, range_safe
 
 
 @wp.struct
@@ -112,6 +113,7 @@ def image_active(s: int, xi: wp.vec3, radius: float, p: SphParams) -> bool:
     )
 
 
+@range_safe(per_range_atomics=True)  # its one atomic, the overflow flag, gets one slot per range (NeighborSearch.query)
 @wp.kernel
 def build_neighbor_list(
     grid: CellGridView,
@@ -151,6 +153,16 @@ def build_neighbor_list(
     out.count[i] = n
 
 
+@wp.kernel
+def fold_overflow(parts: wp.array(dtype=wp.int32), ranges: int, overflow: wp.array(dtype=wp.int32)):
+    """overflow[0] = max(overflow[0], parts[:ranges]); the parts back to 0 (after a range launch of the lists)."""
+    m = overflow[0]
+    for r in range(ranges):
+        m = wp.max(m, parts[r])
+        parts[r] = 0
+    overflow[0] = m
+
+
 class NeighborSearch:
     """A cell grid over ``source`` points and the neighbour list of ``query`` points.
 
@@ -175,14 +187,17 @@ class NeighborSearch:
         Share another search's grid instead of allocating one.
     layout : str, optional
         Memory layout of the lists (:data:`LAYOUTS`); default :func:`default_layout` of the device.
+    launch : Launcher, optional
+        Runs the list query (in index ranges on the CPU, solver/passes.py); default ``Launcher(device)``.
     """
 
     def __init__(self, *, capacity: int, max_neighbors: int, radius: float, periodic: bool, device, bounds=None,
                  source_capacity: int | None = None, cells_per_radius: int = 1, grid: CellGrid | None = None,
-                 layout: str | None = None):
+                 layout: str | None = None, launch: Launcher | None = None):
         self.radius = float(radius)
         self.use_images = 1 if periodic else 0
         self.device = device
+        self.launch = launch if launch is not None else Launcher(device)
         if grid is None:  # else: query an existing grid (built by its owner)
             if bounds is None:
                 raise ValueError("NeighborSearch needs bounds=(lo, hi) or a grid to share")
@@ -195,18 +210,19 @@ class NeighborSearch:
         self.lists.index = allocate_index(max(capacity, 1), max_neighbors, self.layout, device)
         self.lists.max_count = max_neighbors
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
+        # range launches: range r raises its own flag (CPU atomics are not atomic across threads), folded after
+        self._overflow_parts = wp.zeros(max(self.launch.threads, 1), dtype=wp.int32, device=device)
+        self._overflow_views = [self._overflow_parts[r : r + 1] for r in range(self.launch.threads)]
 
     def build_grid(self, source_x: wp.array) -> None:
         self.grid.build(source_x)
 
     def query(self, source_x: wp.array, query_x: wp.array, n_query: int, params: SphParams, block_dim: int = 256) -> None:
-        wp.launch(
-            build_neighbor_list,
-            dim=n_query,
-            inputs=[self.grid.view, source_x, query_x, self.radius, params, self.use_images, self.lists, self.overflow],
-            device=self.device,
-            block_dim=block_dim,
-        )
+        head = [self.grid.view, source_x, query_x, self.radius, params, self.use_images, self.lists]
+        ranges = self.launch.ranges(build_neighbor_list, n_query,
+                                    lambda r, n: [*head, self.overflow if n == 1 else self._overflow_views[r]], block_dim)
+        if ranges > 1:
+            wp.launch(fold_overflow, dim=1, inputs=[self._overflow_parts, ranges, self.overflow], device=self.device)
 
     def lists_numpy(self, n: int) -> list[np.ndarray]:
         """Host copy of the lists (tests and diagnostics only)."""

@@ -14,6 +14,8 @@ guard against spurious oscillations of slow particles).
 import numpy as np
 import warp as wp
 
+from ..passes import range_safe
+
 HERMITE_BASIS = np.array([[2, -2, 1, 1], [-3, 3, -2, -1], [0, 0, 1, 0], [1, 0, 0, 0]], dtype=np.float64)  # M_H, Eq. 17
 
 
@@ -25,6 +27,7 @@ def hermite_weights(r: float) -> np.ndarray:
 HERMITE_TANGENT_WEIGHT = wp.constant(float(hermite_weights(0.5)[2]))  # 1/8: the weight of dt a_{t-1} (and -dt a_t) at r = 1/2
 
 
+@range_safe
 @wp.kernel
 def velocity_at_t(
     v_half_prev: wp.array(dtype=wp.vec3),

@@ -22,6 +22,7 @@ import warp as wp
 from ..kernels import cubic_grad_w, cubic_w
 from ..model import SphParams
 from ..neighbors import image_active, image_count, image_offset
+from ..passes import Launcher, range_safe
 from .normal import curl_of_gradient, gradient_pair, well_conditioned
 from .poisson_disk import PoissonDiskSampler
 
@@ -64,6 +65,7 @@ def kernel_average_sums(
                     wp.atomic_add(sum_offset, k, w * (q - centers[k]))
 
 
+@range_safe
 @wp.kernel
 def kernel_average_finish(
     sum_u: wp.array(dtype=wp.vec3),
@@ -89,6 +91,7 @@ def kernel_average_finish(
         offset[k] = wp.vec3(0.0)
 
 
+@range_safe
 @wp.kernel
 def kernel_volumes(
     kernel_grid: wp.uint64,
@@ -109,6 +112,7 @@ def kernel_volumes(
     volume[k] = 1.0 / s_w
 
 
+@range_safe
 @wp.kernel
 def kernel_vorticity(
     kernel_grid: wp.uint64,
@@ -162,6 +166,7 @@ def kernel_vorticity(
     valid[k] = ok
 
 
+@range_safe
 @wp.kernel
 def kernel_direction(
     kernel_grid: wp.uint64,
@@ -190,6 +195,7 @@ def kernel_direction(
     direction[k] = eta
 
 
+@range_safe
 @wp.kernel
 def kernels_to_particles(
     kernel_grid: wp.uint64,
@@ -229,10 +235,13 @@ def kernels_to_particles(
 class InstantKernels:
     """Instant kernels of one run: generation (per frame) and the large-scale vorticity (per step)."""
 
-    def __init__(self, *, params: SphParams, model, settings, capacity: int, periodic: bool, device, block_dim: int = 256):
+    def __init__(self, *, params: SphParams, model, settings, capacity: int, periodic: bool, device, block_dim: int = 256,
+                 launch: Launcher | None = None):
         self.params = params
         self.device = device
         self.block_dim = block_dim  # CUDA threads per block of the per-particle launches
+        # range launches on the CPU (solver/passes.py); the per-kernel launches keep Warp's default block size
+        self.launch = launch if launch is not None else Launcher(device, block_dim)
         self.radius = settings.kernel_radius_factor * model.support
         self.min_distance = settings.kernel_spacing_factor * self.radius
         self.use_images = 1 if periodic else 0
@@ -269,7 +278,7 @@ class InstantKernels:
             return
         centers = self.sampler.samples
         self.grid.build(centers[: self.count], self.radius)
-        wp.launch(kernel_volumes, dim=self.count, inputs=[self.grid.id, centers, self.params, self.use_images, self.radius, self.volume], device=self.device)
+        self.launch(kernel_volumes, self.count, [self.grid.id, centers, self.params, self.use_images, self.radius, self.volume], block_dim=256)
 
     def compute(self, x, vel, rho, n: int, omega_out, direction_out) -> None:
         """Per step: u_L, rho_L from the particles, omega_L (Eq. 5), N_L, and both back to the particles."""
@@ -286,12 +295,11 @@ class InstantKernels:
         self.sum_offset.zero_()
         wp.launch(kernel_average_sums, dim=n, inputs=[self.grid.id, c, x, vel, rho, p, im, r, self.sum_u, self.sum_rho, self.sum_w, self.sum_offset],
                   device=self.device, block_dim=self.block_dim)
-        wp.launch(kernel_average_finish, dim=k, inputs=[self.sum_u, self.sum_rho, self.sum_w, self.sum_offset, p.rest_density, self.u, self.rho, self.offset],
-                  device=self.device)
-        wp.launch(kernel_vorticity, dim=k, inputs=[self.grid.id, c, self.u, self.rho, self.offset, self.volume, p, im, r, self.symmetric, self.omega, self.valid],
-                  device=self.device)
-        wp.launch(kernel_direction, dim=k, inputs=[self.grid.id, c, self.omega, self.valid, self.volume, p, im, r, self.direction], device=self.device)
-        wp.launch(kernels_to_particles, dim=n, inputs=[self.grid.id, c, self.omega, self.direction, self.valid, x, p, im, r, omega_out, direction_out], device=self.device, block_dim=self.block_dim)
+        launch = self.launch
+        launch(kernel_average_finish, k, [self.sum_u, self.sum_rho, self.sum_w, self.sum_offset, p.rest_density, self.u, self.rho, self.offset], block_dim=256)
+        launch(kernel_vorticity, k, [self.grid.id, c, self.u, self.rho, self.offset, self.volume, p, im, r, self.symmetric, self.omega, self.valid], block_dim=256)
+        launch(kernel_direction, k, [self.grid.id, c, self.omega, self.valid, self.volume, p, im, r, self.direction], block_dim=256)
+        launch(kernels_to_particles, n, [self.grid.id, c, self.omega, self.direction, self.valid, x, p, im, r, omega_out, direction_out], block_dim=self.block_dim)
 
     def centers_numpy(self) -> np.ndarray:
         return self.sampler.samples.numpy()[: self.count].copy()

@@ -66,7 +66,7 @@ class TurbulenceMethod:
             from .instant_kernels import InstantKernels
 
             self.kernels = InstantKernels(params=params, model=model, settings=cfg.large, capacity=cap, periodic=periodic, device=dev,
-                                          block_dim=launch.block_dim)
+                                          block_dim=launch.block_dim, launch=launch)
             self.direction_large = wp.zeros(cap, dtype=wp.vec3, device=dev)
         self._scale_states = [self._scale_state(name) for name in SCALES]  # a scale that is off: an empty struct
         on = tuple(name in self.scales for name in SCALES)

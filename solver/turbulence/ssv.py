@@ -15,8 +15,10 @@ from ..cell_grid import CellGridView, row_range, row_span
 from ..kernels import filter_s
 from ..model import SphParams
 from ..neighbors import image_active, image_count, image_offset
+from ..passes import range_safe
 
 
+@range_safe
 @wp.kernel
 def ssv_filter_velocity(
     grid: CellGridView,

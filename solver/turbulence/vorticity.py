@@ -24,6 +24,7 @@ from ..forces import viscosity_pair, wall_viscosity_pair
 from ..kernels import cubic_grad_w
 from ..model import SphParams
 from ..neighbors import NeighborList, pair_vector
+from ..passes import range_safe
 from .confinement import MIN_GRADIENT, confinement_force, eta_pair
 from .evolution import ScaleState, evolved, laplacian_weight
 from .normal import corrected_curl, curl_pair, gradient_pair
@@ -32,6 +33,7 @@ from .ssv import div_tau_pair, small_scale_vorticity
 SCALES = ("large", "normal", "small")
 
 
+@range_safe
 @wp.kernel
 def apply_external_force(
     v_half: wp.array(dtype=wp.vec3),
@@ -121,7 +123,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
         if wp.static(ssv):
             omega_small[i] = small_scale_vorticity(div, curl_up)
 
-    return wp.kernel(walk, module="unique")
+    return range_safe(wp.kernel(walk, module="unique"))
 
 
 @functools.lru_cache(maxsize=None)
@@ -176,7 +178,7 @@ def evolve_walk(large: bool, normal: bool, small: bool, diffuse: bool) -> wp.Ker
         if wp.static(small):
             small_scale.carried_next[i] = evolved(small_scale, i, wsm, lap_s, nu, h)
 
-    return wp.kernel(walk, module="unique")
+    return range_safe(wp.kernel(walk, module="unique"))
 
 
 @functools.lru_cache(maxsize=None)
@@ -248,4 +250,4 @@ def confine_walk(large: bool, normal: bool, small: bool) -> wp.Kernel:
         if wp.static(small):
             small_scale.carried[i] = ws
 
-    return wp.kernel(walk, module="unique")
+    return range_safe(wp.kernel(walk, module="unique"))
