@@ -50,6 +50,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):  #
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); the exit code. Errors are one line on stderr."""
     parser = build_parser()
     debug = os.environ.get("TURBSPH_DEBUG", "") not in ("", "0")
     saved_showwarning = warnings.showwarning
@@ -99,6 +100,7 @@ COMMANDS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``turbsph`` parser with every subcommand of :data:`COMMANDS`."""
     parser = _Parser(prog="turbsph", description="SPH water simulation with multi-scale turbulence (Warp).")
     parser.add_argument("--version", action="version", version=f"turbsph {version()}")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)

@@ -6,6 +6,7 @@ from importlib import metadata
 
 
 def version() -> str:
+    """The installed turbsph version (``0.1.0+source`` in a tree that is not installed)."""
     try:
         return metadata.version("turbsph")
     except metadata.PackageNotFoundError:
@@ -13,4 +14,5 @@ def version() -> str:
 
 
 def one_line(text: object) -> str:
+    """``text`` with its white space (newlines included) folded to single spaces."""
     return " ".join(str(text).split())

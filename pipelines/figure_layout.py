@@ -125,6 +125,7 @@ def compose(panels: Sequence[Sequence[Panel]], *, row_labels: Sequence[str] = ()
 
 
 def spacing_of(fields: Mapping) -> float:
+    """The particle spacing a frame's field data records (a PipelineError where it has none)."""
     spacing = fields.get("spacing")
     if spacing is None:
         raise PipelineError("the frame has no 'spacing' field data (not written by turbsph?)")
@@ -165,14 +166,17 @@ def default_frames(name: str, last_frame: int) -> tuple[list[int], bool]:
 
 
 def scene_name(series: Series) -> str:
+    """The scene a series is of, from its ``.pvd`` name, for figure titles."""
     return series.source.stem if series.source is not None else "series"
 
 
 def frame_title(number: int, time: float) -> str:
+    """A panel's label: the frame number and its simulated time."""
     return f"frame {number}  (t = {time:.2f} s)"
 
 
 def check_frames(frames: Sequence[int]) -> list[int]:
+    """The frames as ints; a PipelineError where there are none."""
     frames = [int(f) for f in frames]
     if not frames:
         raise PipelineError("no frames to show")

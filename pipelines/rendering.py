@@ -48,6 +48,7 @@ class View:
 
 
 def unit(v) -> np.ndarray:
+    """``v`` scaled to length 1 (float64)."""
     v = np.asarray(v, dtype=np.float64)
     return v / np.linalg.norm(v)
 

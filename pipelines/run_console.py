@@ -45,6 +45,7 @@ class Progress:
 
 
 def hms(seconds: float) -> str:
+    """Seconds as H:MM:SS."""
     s = int(round(seconds))
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
 

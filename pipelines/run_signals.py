@@ -63,4 +63,5 @@ class RunStopped(BaseException):
 
 
 def stop_exit_code(signum: int) -> int:
+    """The exit code of a run stopped by ``signum``: 130 for SIGINT, 143 for SIGTERM, else 128 + the number."""
     return EXIT_INTERRUPTED if signum == signal.SIGINT else EXIT_TERMINATED if signum == signal.SIGTERM else 128 + signum

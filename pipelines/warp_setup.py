@@ -50,6 +50,7 @@ def init_warp():
 
 
 def resolve_device(requested: Optional[str]) -> str:
+    """``requested``, or cuda when present (else cpu); a one-line error for cuda where there is none."""
     wp = init_warp()
     if requested is None:
         return "cuda" if wp.is_cuda_available() else "cpu"

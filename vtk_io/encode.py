@@ -87,6 +87,7 @@ def normalize_field_value(name: str, value: object) -> np.ndarray | list[str]:
 
 def add_field_data(data_object: vtkDataObject, fields: Mapping[str, np.ndarray | list[str]],
                     keep_alive: list[object]) -> None:
+    """Attach ``fields`` as field data (numeric arrays zero-copy, appended to ``keep_alive``; strings as vtkStringArray)."""
     field_data = data_object.GetFieldData()
     for name, value in fields.items():
         if isinstance(value, list):
@@ -159,6 +160,7 @@ def build_particle_grid(
 
 
 def configure_writer(writer: vtkXMLWriter, compressor: str) -> None:
+    """Appended raw data, UInt64 headers, Int64 ids and the given block compressor."""
     writer.SetDataModeToAppended()
     writer.EncodeAppendedDataOff()
     writer.SetHeaderTypeToUInt64()
