@@ -29,6 +29,7 @@ import ast
 import inspect
 import os
 import threading
+import time
 import types
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -42,6 +43,9 @@ Pass = tuple[str, Callable[[], None]]
 THREADS_ENV = "TURBSPH_CPU_THREADS"
 #: fewest launch indices per range: a smaller launch runs whole (a range launch costs ~20 us of Python)
 MIN_PER_RANGE = 256
+#: a launch whose serial run is estimated below this [s] runs whole: waking a pool thread costs tens of us on
+#: an idle machine and a scheduler slice on a busy one (measured on the 2-core VM: a 0.2 ms kick became 1.2 ms)
+MIN_SPLIT_SECONDS = 1.0e-3
 RANGE_ARG = "first"
 _TWIN = "_turbsph_range_twin"
 
@@ -171,13 +175,17 @@ class Launcher:
 
     ``threads``: CPU threads per launch; None (default) reads ``TURBSPH_CPU_THREADS``, else every core this
     process may use (:func:`default_cpu_threads`); always 1 on CUDA. 1 is the serial path of old.
+    ``min_per_range``, ``min_split_seconds``: a launch splits only into ranges of at least that many indices,
+    and only when its serial time (measured at its second launch) is at least that long.
     """
 
     device: object
     block_dim: int = 256
     threads: int | None = None
     min_per_range: int = MIN_PER_RANGE
-    _loaded: set = field(default_factory=set, init=False, repr=False, compare=False)
+    min_split_seconds: float | None = None  # None: MIN_SPLIT_SECONDS
+    # per range twin: None once loaded (first launch), then the measured serial seconds per index (second launch)
+    _cost: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         dev = wp.get_device(self.device)
@@ -186,15 +194,22 @@ class Launcher:
         if n < 1:
             raise ValueError(f"Launcher threads must be >= 1, got {self.threads!r}")
         object.__setattr__(self, "threads", n)
+        if self.min_split_seconds is None:
+            object.__setattr__(self, "min_split_seconds", MIN_SPLIT_SECONDS)
 
     def __call__(self, kernel, dim: int, inputs: list, block_dim: int | None = None) -> None:
         self.ranges(kernel, dim, lambda r, n: inputs, block_dim)
 
     def range_count(self, kernel, dim) -> int:
-        """How many ranges a launch of ``kernel`` over ``dim`` indices runs in now (1: one whole launch)."""
+        """How many ranges a launch of ``kernel`` over ``dim`` indices runs in (1: one whole launch): 1 on one thread,
+        for a kernel not marked range-safe, while capturing a graph, and for a launch too small to gain."""
         if self.threads == 1 or range_twin(kernel) is None or not isinstance(dim, int) or self.device.is_capturing:
             return 1
-        return max(1, min(self.threads, dim // self.min_per_range))
+        n = max(1, min(self.threads, dim // self.min_per_range))
+        cost = self._cost.get(range_twin(kernel), 0.0)
+        if n > 1 and cost is not None and 0.0 < cost * dim < self.min_split_seconds:
+            return 1
+        return n
 
     def ranges(self, kernel, dim: int, inputs_of: Callable[[int, int], list], block_dim: int | None = None) -> int:
         """Launch ``kernel`` over ``dim`` indices as :meth:`range_count` ranges, range r with ``inputs_of(r, n)``;
@@ -211,10 +226,12 @@ class Launcher:
         def run(r):
             wp.launch(twin, dim=bounds[r + 1] - bounds[r], inputs=args[r], device=self.device, block_dim=bd)
 
-        if twin not in self._loaded:  # the first launch loads (maybe compiles) the module: one thread only
+        if twin not in self._cost or self._cost[twin] is None:
+            # the first launch loads (maybe compiles) the module, the second is timed: both on this thread only
+            t0 = time.perf_counter()
             for r in range(n):
                 run(r)
-            self._loaded.add(twin)
+            self._cost[twin] = (time.perf_counter() - t0) / dim if twin in self._cost else None
             return n
         futures = [_pool(self.threads - 1).submit(run, r) for r in range(1, n)]
         error = None

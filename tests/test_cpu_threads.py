@@ -32,6 +32,7 @@ import warp as wp
 
 from devices import DEVICE
 from paths import SCENES
+from turbsph.solver import passes
 from turbsph.solver.passes import THREADS_ENV, Launcher, default_cpu_threads, range_safe, range_twin, split_bounds
 from turbsph.solver.scene import load_scene
 from turbsph.solver.simulation import Simulation
@@ -94,10 +95,10 @@ def test_warp_concurrent_launches_of_one_kernel_are_the_serial_results():
 @pytest.mark.parametrize("dim", [1, 255, 512, 513, 2048, 10_007])
 def test_every_index_runs_exactly_once(threads, dim):
     x, y, out, hits = _arrays(dim, seed=dim)
-    launch = Launcher("cpu", threads=threads)
-    launch(_churn, dim, [x, y, dim, out, hits])  # the first launch of a twin runs its ranges one after another
-    launch(_churn, dim, [x, y, dim, out, hits])  # ... the second on the pool
-    assert (hits.numpy() == 2).all(), np.flatnonzero(hits.numpy() != 2)[:5]
+    launch = Launcher("cpu", threads=threads, min_split_seconds=0.0)
+    for _ in range(3):  # the first two launches of a twin run its ranges one after another (load, timing), the third on the pool
+        launch(_churn, dim, [x, y, dim, out, hits])
+    assert (hits.numpy() == 3).all(), np.flatnonzero(hits.numpy() != 3)[:5]
     ref = wp.zeros(dim, dtype=float, device="cpu")
     wp.launch(_churn, dim, inputs=[x, y, dim, ref, wp.zeros(dim, dtype=wp.int32, device="cpu")], device="cpu")
     assert np.array_equal(out.numpy().view(np.uint32), ref.numpy().view(np.uint32))
@@ -135,6 +136,11 @@ def test_kernels_not_marked_launch_whole():
     assert range_twin(plain) is None
     assert Launcher("cpu", threads=4).range_count(plain, 100_000) == 1
     assert Launcher("cpu", threads=4).range_count(_churn, 100_000) == 4
+    x, y, out, hits = _arrays(4096)
+    slow_only = Launcher("cpu", threads=2, min_split_seconds=10.0)  # nothing takes 10 s: measured, then whole
+    for _ in range(2):
+        slow_only(_churn, 4096, [x, y, 4096, out, hits])
+    assert slow_only.range_count(_churn, 4096) == 1
 
 
 def test_thread_count_defaults_and_overrides(monkeypatch):
@@ -150,6 +156,7 @@ def test_thread_count_defaults_and_overrides(monkeypatch):
 
 def _frames(monkeypatch, threads, overrides, graph=False, frames=3, scene="quick.toml"):
     monkeypatch.setenv(THREADS_ENV, str(threads))
+    monkeypatch.setattr(passes, "MIN_SPLIT_SECONDS", 0.0)  # split every range-safe launch, however short
     sim = Simulation(load_scene(SCENES / scene, overrides), device="cpu", graph=graph)
     assert sim.launch.threads == threads and sim.fluid_nb.launch.threads == threads
     out = [sim.frame()]
@@ -185,6 +192,7 @@ def test_threaded_dam_break_is_the_recorded_frames(monkeypatch):
     from test_frames_bitwise import RECORD, run_case
 
     monkeypatch.setenv(THREADS_ENV, "2")
+    monkeypatch.setattr(passes, "MIN_SPLIT_SECONDS", 0.0)
     recorded = json.loads(RECORD.read_text())["dam_break_method"]
     assert run_case("dam_break_method") == recorded
 
@@ -198,9 +206,9 @@ def test_overflow_flag_folds_to_the_serial_value(monkeypatch):
     got = []
     for threads in (1, 2, 3):
         search = NeighborSearch(capacity=4000, max_neighbors=8, radius=0.15, periodic=False, device="cpu", bounds=((0, 0, 0), (1, 1, 1)),
-                                launch=Launcher("cpu", threads=threads))
+                                launch=Launcher("cpu", threads=threads, min_split_seconds=0.0))
         search.build_grid(x)
-        for _ in range(2):  # the first launch of the twin runs its ranges one after another, the second on the pool
+        for _ in range(3):  # the first two launches of the twin run its ranges one after another, the third on the pool
             search.query(x, x, 4000, params)
         got.append((int(search.overflow.numpy()[0]), search.lists.count.numpy().copy(), search.lists.index.numpy().copy()))
     assert got[0][0] > 8
