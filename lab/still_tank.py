@@ -1,6 +1,6 @@
 """Still water: the hydrostatic tank with water's viscosity, per pressure solver, 2 s simulated (CPU).
 
-    python lab/still_tank.py docs/benchmarks/cpu/still_tank.json [--solvers pcisph,wcsph,dfsph]
+    python lab/still_tank.py docs/benchmarks/cpu/still_tank.json [--solvers pcisph,wcsph,dfsph] [--set KEY=VALUE ...]
 
 Per solver and frame: mean and largest particle speed, and the mean |p - rho0 g (H - y)| over the bulk
 (from 2d above the floor to 2d below the surface) as a fraction of rho0 g H. Prints a table; writes every
@@ -25,8 +25,8 @@ REPO = Path(__file__).resolve().parents[1]
 WATER = ["fluid.viscosity=1e-6", "boundary.viscosity=1e-6", "output.frames=20", "output.frame_rate=10"]
 
 
-def run(method: str) -> dict:
-    scene = load_scene(REPO / "sample_scenes" / "hydrostatic.toml", [f"solver.method={method}", *WATER])
+def run(method: str, overrides: list[str]) -> dict:
+    scene = load_scene(REPO / "sample_scenes" / "hydrostatic.toml", [f"solver.method={method}", *WATER, *overrides])
     sim = Simulation(scene, device="cpu")
     d, rho0, g = sim.model.spacing, sim.model.rest_density, 9.81
     rows, t0 = [], time.perf_counter()
@@ -38,7 +38,7 @@ def run(method: str) -> dict:
         bulk = (y > 2 * d) & (y < top - 2 * d)
         error = float(np.abs(p[bulk] - rho0 * g * (top - y[bulk])).mean() / (rho0 * g * top))
         rows.append({"time": f.time, "mean_speed": float(speed.mean()), "max_speed": float(speed.max()), "pressure_error": error})
-    return {"solver": method, "particles": sim.particle_count, "spacing": d, "wall_seconds": time.perf_counter() - t0,
+    return {"solver": method, "overrides": overrides, "particles": sim.particle_count, "spacing": d, "wall_seconds": time.perf_counter() - t0,
             "steps": sim.step_count, "frames": rows}
 
 
@@ -46,9 +46,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", help="JSON file to write")
     ap.add_argument("--solvers", default="pcisph,wcsph,dfsph", help="comma-separated solver.method values")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra scene override for every solver")
     args = ap.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=REPO).stdout.strip()
-    results = [run(m) for m in args.solvers.split(",")]
+    results = [run(m, args.set) for m in args.solvers.split(",")]
     record = {"case": "hydrostatic.toml with nu = 1e-6, 2 s", "commit": commit, "machine": platform.processor() or platform.machine(),
               "cpu_count": __import__("os").cpu_count(), "results": results}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -17,8 +17,45 @@ import warp as wp
 from . import geometry
 from .density import compute_boundary_psi
 from .health import SimulationError
-from .model import WALL_LAYERS
-from .neighbors import NeighborSearch
+from .kernels import cubic_w
+from .model import WALL_LAYERS, SphParams
+from .neighbors import NeighborList, NeighborSearch, pair_vector
+
+
+@wp.kernel
+def wall_pressure(
+    bx: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    pressure: wp.array(dtype=float),
+    fluid_of_wall: NeighborList,
+    p: SphParams,
+    clamp_negative: int,
+    bpressure: wp.array(dtype=float),
+):
+    """Adami et al. (2012), Eq. 27 there, walls at rest: p_b = (sum_f p_f W_bf + g . sum_f rho_f (x_b - x_f) W_bf) / sum_f W_bf
+    over the fluid neighbours f of wall particle b (0 where it has none; >= 0 where pressures are clamped)."""
+    b = wp.tid()
+    xb = bx[b]
+    weight = float(0.0)
+    ps = float(0.0)
+    hydro = wp.vec3(0.0)
+    k = int(0)
+    k_end = fluid_of_wall.count[b]
+    while k < k_end:
+        f = fluid_of_wall.index[b, k]
+        d = pair_vector(xb, x[f], p)
+        w = cubic_w(wp.length(d), p.support)
+        weight += w
+        ps += pressure[f] * w
+        hydro += (rho[f] * w) * d
+        k += 1
+    pb = float(0.0)
+    if weight > 0.0:
+        pb = (ps + wp.dot(p.gravity, hydro)) / weight
+    if clamp_negative != 0:
+        pb = wp.max(pb, 0.0)
+    bpressure[b] = pb
 
 
 def obstacle_shapes(scene) -> list:
@@ -94,6 +131,8 @@ class Boundary:
         self.shapes = obstacle_shapes(scene)
         self.points = sample_boundary(scene, self.shapes, model.spacing)  # float64 host copy
         self.x = self.psi = self.search = None
+        self.extrapolates_pressure = scene.boundary.pressure == "adami"
+        self.pressure = self.wall_search = None
 
     @property
     def count(self) -> int:
@@ -107,7 +146,12 @@ class Boundary:
     def bytes_for(count: int, model) -> int:
         """Device bytes: positions, psi, the boundary-boundary lists of the psi set-up (transient, counted); the
         fluid->boundary lists are counted with the fluid's neighbour lists."""
-        return count * (12 + 4 + 4 + model.boundary_self_capacity * 4)
+        return count * (12 + 4 + 4 + 4 + model.boundary_self_capacity * 4)
+
+    @staticmethod
+    def bytes_for_pressure(count: int, model, scene) -> int:
+        """Device bytes of the wall -> fluid lists of ``boundary.pressure = "adami"`` (0 otherwise)."""
+        return count * (4 + 4 * model.neighbor_capacity) if scene.boundary.pressure == "adami" else 0
 
     def allocate(self, device, params, *, fluid_capacity: int, periodic: bool, cells_per_radius: int, layout, domain) -> None:
         """Device arrays, the boundary grid and psi_b (Akinci et al. 2012); the lists are filled by :meth:`query`."""
@@ -116,6 +160,7 @@ class Boundary:
         pts = self.points.astype(np.float32) if self.present else np.zeros((1, 3), np.float32)
         self.x = wp.array(pts, dtype=wp.vec3, device=device)
         self.psi = wp.zeros(nb, dtype=float, device=device)
+        self.pressure = wp.zeros(nb, dtype=float, device=device)  # p_b: stays 0 with Akinci's wall term
         bounds = (self.points.min(axis=0), self.points.max(axis=0)) if self.present else domain
         self.search = NeighborSearch(capacity=fluid_capacity, max_neighbors=m.neighbor_capacity, radius=m.support, periodic=periodic,
                                      device=device, bounds=bounds, source_capacity=nb, cells_per_radius=cells_per_radius, layout=layout)
@@ -147,6 +192,23 @@ class Boundary:
         """Fill the fluid -> boundary lists for the first ``n`` fluid particles (nothing without boundary particles)."""
         if self.present:
             self.search.query(self.x, fluid_x, n, params, block_dim)
+            if self.wall_search is not None and n:
+                self.wall_search.query(fluid_x, self.x, self.count, params, block_dim)
+
+    def share_fluid_grid(self, fluid_search: NeighborSearch, params, *, periodic: bool) -> None:
+        """With ``boundary.pressure = "adami"``: the wall -> fluid lists, over the fluid's own cell grid."""
+        if not (self.extrapolates_pressure and self.present):
+            return
+        self.wall_search = NeighborSearch(capacity=self.count, max_neighbors=self.model.neighbor_capacity, radius=self.model.support,
+                                          periodic=periodic, device=self.x.device, grid=fluid_search.grid, layout=fluid_search.layout)
+        self.wall_search.lists.count.zero_()
+        self.wall_search.overflow = self.search.overflow  # one flag for both lists of this boundary
+
+    def update_pressure(self, launch, fluid_x, rho, pressure, params, clamp_negative: bool) -> None:
+        """p_b of every wall particle from its fluid neighbours (:func:`wall_pressure`); nothing with Akinci's term."""
+        if self.wall_search is not None:
+            launch(wall_pressure, self.count, [self.x, fluid_x, rho, pressure, self.wall_search.lists, params, 1 if clamp_negative else 0, self.pressure])
+
 
     def obstacle_meshes(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """(name, points, triangles) surfaces of the obstacles, for output beside the series."""

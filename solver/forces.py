@@ -1,9 +1,10 @@
 """Accelerations: pressure gradient, viscosity, gravity, and their boundary counterparts.
 
 Pressure (symmetric SPH gradient, Monaghan 2005):
-    a_i^p = -m sum_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij - sum_b psi_b (2 p_i/rho_i^2) grad W_ib
-The wall term mirrors the fluid particle's pressure into the wall (Akinci et al.
-2012 with pressure mirroring, as in SPlisHSPlasH).
+    a_i^p = -m sum_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij - sum_b psi_b (p_i + p_b)/rho_i^2 grad W_ib
+with the wall pressure p_b = 0 (``boundary.pressure = "akinci"``: Akinci et al. 2012, the energy-consistent
+term of the density summation, as in SPlisHSPlasH) or extrapolated from the fluid (``"adami"``: Adami et
+al. 2012, :func:`~solver.boundary` ``wall_pressure``).
 
 Where pressure is negative (periodic flows without pressure clamping), the
 artificial pressure of Monaghan (2000) counters the tensile instability:
@@ -47,6 +48,7 @@ def compute_accelerations(
     fluid: NeighborList,
     bx: wp.array(dtype=wp.vec3),
     bpsi: wp.array(dtype=float),
+    bpressure: wp.array(dtype=float),
     bnd: NeighborList,
     p: SphParams,
     terms: int,
@@ -92,7 +94,7 @@ def compute_accelerations(
         d = pair_vector(xi, bx[b], p)
         g = cubic_grad_w(d, p.support)
         if include_pressure != 0:
-            a -= bpsi[b] * pi_term * g
+            a -= bpsi[b] * (pi_term + bpressure[b] / (rhoi * rhoi)) * g
         if include_viscosity != 0 and p.boundary_viscosity_coeff > 0.0:
             a += wall_viscosity_pair(ui, bpsi[b], d, g, eps, p)
         k += 1
@@ -107,6 +109,7 @@ def pressure_accelerations(
     fluid: NeighborList,
     bx: wp.array(dtype=wp.vec3),
     bpsi: wp.array(dtype=float),
+    bpressure: wp.array(dtype=float),
     bnd: NeighborList,
     p: SphParams,
     accel_p: wp.array(dtype=wp.vec3),
@@ -129,6 +132,6 @@ def pressure_accelerations(
     k_end = bnd.count[i]
     while k < k_end:
         b = bnd.index[i, k]
-        a -= bpsi[b] * pi_term * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+        a -= bpsi[b] * (pi_term + bpressure[b] / (rhoi * rhoi)) * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
         k += 1
     accel_p[i] = a

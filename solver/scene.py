@@ -274,6 +274,10 @@ class BoundarySettings:
     """Akinci et al. (2012) boundary particles."""
 
     viscosity: float = field(default=0.0, metadata=_doc("wall friction as a kinematic viscosity [m^2/s], >= 0 (0: free slip)"))
+    pressure: Literal["akinci", "adami"] = field(
+        default="akinci",
+        metadata=_doc("wall pressure in the pressure force: akinci (the fluid particle's own p_i only, energy-consistent) or adami (p_b extrapolated from the wall particle's fluid neighbours with the hydrostatic term, Adami et al. 2012; WCSPH and PCISPH)"),
+    )
 
     def __post_init__(self):
         _check(self.viscosity >= 0, "viscosity", "must be >= 0")

@@ -130,6 +130,7 @@ class Simulation:
                                        device=self.device, bounds=domain, cells_per_radius=cells, layout=neighbor_layout)
         self.boundary.allocate(self.device, self.params, fluid_capacity=capacity, periodic=periodic, cells_per_radius=cells,
                                layout=neighbor_layout, domain=domain)
+        self.boundary.share_fluid_grid(self.fluid_nb, self.params, periodic=periodic)
 
         self.turbulence = TurbulenceMethod(scene.turbulence, model=model, params=self.params, state=s, fluid=self.fluid_nb,
                                            boundary=self.boundary, launch=self.launch, periodic=periodic)

@@ -259,6 +259,10 @@ class DFSPHSolver:
     sound_speed = 0.0
 
     def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool):
+        if scene.boundary.pressure != "akinci":
+            from ..health import SimulationError
+
+            raise SimulationError('boundary.pressure = "adami" is not implemented for DFSPH yet; use "akinci" or solver.method = "pcisph" / "wcsph"')
         from ..forces import TERM_GRAVITY, TERM_VISCOSITY
 
         n, dev = state.capacity, state.device

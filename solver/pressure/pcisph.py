@@ -169,7 +169,7 @@ class PCISPHSolver:
 
         s, b = self.state, self.boundary
         self.launch(compute_accelerations, s.count,
-                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.terms_nonpressure, self.accel_np])
+                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.terms_nonpressure, self.accel_np])
         self.reducer.max_length(self.accel_np, s.count, s.max_accel)
 
     def predict_correct(self) -> None:
@@ -183,7 +183,8 @@ class PCISPHSolver:
         self.launch(correct_pressure, n,
                     [self.x_pred, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure])
         self.reducer.compression_stats(self.rho_pred, n, self.model.rest_density, self.error_stats)
-        self.launch(pressure_accelerations, n, [s.x, self.rho_pred, s.pressure, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.accel_p])
+        b.update_pressure(self.launch, s.x, self.rho_pred, s.pressure, self.params, self.cfg.clamp_negative_pressure)
+        self.launch(pressure_accelerations, n, [s.x, self.rho_pred, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.accel_p])
 
     def solve(self) -> None:
         """Iterate until the mean compression < max_density_error and the peak < max_peak_density_error (host test)."""

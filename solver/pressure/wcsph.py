@@ -76,13 +76,14 @@ class WCSPHSolver:
     def equation_of_state(self) -> None:
         s = self.state
         self.launch(tait_pressure, s.count, [s.rho, self.tait, s.pressure])
+        self.boundary.update_pressure(self.launch, s.x, s.rho, s.pressure, self.params, self.tait.clamp_negative != 0)
 
     def forces(self) -> None:
         from ..forces import compute_accelerations
 
         s, b = self.state, self.boundary
         self.launch(compute_accelerations, s.count,
-                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.terms, s.accel])
+                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.terms, s.accel])
         self.reducer.max_length(s.accel, s.count, s.max_accel)
 
     def read_device_totals(self, frame_end: bool) -> None:

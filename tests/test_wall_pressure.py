@@ -1,0 +1,61 @@
+"""Wall pressure at rest: the hydrostatic column on the rest lattice is in balance next to the walls.
+
+With the exact hydrostatic pressure p = rho0 g (H - y) on the lattice of ``hydrostatic.toml``, every interior layer's net
+vertical acceleration a_p + g is +0.197 m/s^2 (the cubic spline's 2 % lattice gradient error). Akinci's wall term (p_b = 0)
+leaves the layer on the floor pushed into it at about -102 m/s^2 and the columns next to the side walls at -3 to
+-93 m/s^2; the wall pressure of Adami et al. (2012) (``boundary.pressure = "adami"``) brings both to the interior's value.
+
+Broken on purpose: the hydrostatic term g . sum rho_f (x_b - x_f) W left out of ``boundary.wall_pressure`` (the floor
+layer then reads -4.8 m/s^2: the floor test failed; the side-wall test passed, as a mirror of p alone suffices there).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from devices import DEVICE
+from paths import SCENES
+from turbsph.solver.forces import pressure_accelerations
+from turbsph.solver.scene import load_scene
+from turbsph.solver.simulation import Simulation
+
+
+def net_acceleration(wall_pressure: str):
+    sim = Simulation(load_scene(SCENES / "hydrostatic.toml", ["solver.method=pcisph", f"boundary.pressure={wall_pressure}"]), device=DEVICE)
+    s, b, n, d = sim.state, sim.boundary, sim.particle_count, sim.model.spacing
+    x = s.x.numpy()[:n]
+    top = x[:, 1].max() + 0.5 * d
+    s.pressure.assign(np.concatenate([sim.model.rest_density * 9.81 * (top - x[:, 1]), np.zeros(s.capacity - n)]).astype(np.float32))
+    b.update_pressure(sim.launch, s.x, s.rho, s.pressure, sim.params, True)
+    accel = type(s.accel)(shape=s.capacity, dtype=s.accel.dtype, device=s.device)
+    sim.launch(pressure_accelerations, n, [s.x, s.rho, s.pressure, sim.fluid_nb.lists, b.x, b.psi, b.pressure, b.lists, sim.params, accel])
+    a = accel.numpy()[:n] + np.asarray(sim.scene.gravity)
+    interior = (x[:, 0] > 3 * d) & (x[:, 0] < x[:, 0].max() - 2 * d)
+    layer = lambda k: np.abs(x[:, 1] - x[:, 1].min() - k * d) < 1e-4  # noqa: E731
+    bulk = float(a[interior & layer(10), 1].mean())
+    floor = float(a[interior & layer(0), 1].mean())
+    side = (x[:, 0] < d) & (x[:, 1] > 2 * d) & (x[:, 1] < top - 3 * d)  # the column next to the left wall, below the surface
+    return bulk, floor, float(np.abs(a[side, 0]).max())
+
+
+def test_adami_wall_pressure_balances_the_rest_lattice():
+    bulk, floor, side = net_acceleration("adami")
+    assert 0.15 < bulk < 0.25  # the lattice gradient error, the same with either wall term
+    assert abs(floor - bulk) < 0.05  # floor layer as the interior (Akinci: -102 m/s^2)
+    assert side < 0.05  # side columns balanced (Akinci: up to 93 m/s^2)
+
+
+def test_akinci_wall_term_leaves_the_wall_layers_out_of_balance():
+    """The known defect the adami option mends; if this starts passing as balanced, the docs' numbers are stale."""
+    bulk, floor, side = net_acceleration("akinci")
+    assert 0.15 < bulk < 0.25
+    assert -110.0 < floor < -90.0
+    assert 80.0 < side < 100.0
+
+
+def test_dfsph_refuses_the_adami_wall_pressure():
+    from turbsph.solver.health import SimulationError
+
+    with pytest.raises(SimulationError, match="adami"):
+        Simulation(load_scene(SCENES / "quick.toml", ["solver.method=dfsph", "boundary.pressure=adami"]), device=DEVICE)
