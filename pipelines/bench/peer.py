@@ -90,6 +90,11 @@ OUR_CASES = {
     "ours_pcisph": {"label": "turbsph PCISPH (conventional)", "sets": CONVENTIONAL},
     "ours_wcsph": {"label": "turbsph WCSPH (conventional)", "sets": ["solver.method=wcsph"] + CONVENTIONAL},
     "ours_method": {"label": "turbsph PCISPH + turbulence method (scene default)", "sets": []},
+    # DFSPH at SPlisHSPlasH's tolerances: maxError 0.05 % (mean density error), maxErrorV 0.1 % (per time step)
+    "ours_dfsph": {"label": "turbsph DFSPH (conventional)", "sets": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.0005",
+                                                                     "solver.dfsph.max_divergence_error=0.001"] + CONVENTIONAL},
+    "ours_dfsph_method": {"label": "turbsph DFSPH + turbulence method", "sets": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.0005",
+                                                                                "solver.dfsph.max_divergence_error=0.001"]},
 }
 # back to back, each pair of like solvers next to each other
 DEFAULT_CASES = ["sph_wcsph", "ours_wcsph", "sph_pcisph", "ours_pcisph", "sph_dfsph", "ours_method"]
@@ -99,6 +104,8 @@ RATIOS = [  # (ours, theirs, what)
     ("ours_pcisph", "sph_pcisph", "PCISPH vs PCISPH"),
     ("ours_pcisph", "sph_dfsph", "our PCISPH vs their DFSPH (the bar)"),
     ("ours_method", "sph_dfsph", "our method vs their DFSPH"),
+    ("ours_dfsph", "sph_dfsph", "DFSPH vs DFSPH (same tolerances)"),
+    ("ours_dfsph_method", "sph_dfsph", "our DFSPH + method vs their DFSPH"),
     ("ours_method", "ours_pcisph", "method overhead on CPU (ours / ours)"),
 ]
 EXPLODED_SPEED = 50.0  # m/s: a 0.8 m column falls at about 4 m/s
