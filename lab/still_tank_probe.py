@@ -31,7 +31,7 @@ def simulation(overrides: list[str]) -> Simulation:
 
 def balance(overrides: list[str]) -> None:
     """a_y + g per layer with p = rho0 g (H - y) on the rest lattice (interior columns, and the wall-adjacent column's a_x)."""
-    from turbsph.solver.forces import pressure_accelerations
+    from turbsph.solver.forces import pressure_accelerations_kernel
 
     sim = simulation(overrides)
     s, b, n, d = sim.state, sim.boundary, sim.particle_count, sim.model.spacing
@@ -40,7 +40,7 @@ def balance(overrides: list[str]) -> None:
     s.pressure.assign(np.concatenate([sim.model.rest_density * 9.81 * (top - x[:, 1]), np.zeros(s.capacity - n)]).astype(np.float32))
     b.update_pressure(sim.launch, s.x, s.rho, s.pressure, sim.params, True)
     accel = type(s.accel)(shape=s.capacity, dtype=s.accel.dtype, device=s.device)
-    sim.launch(pressure_accelerations, n, [s.x, s.rho, s.pressure, sim.fluid_nb.lists, b.x, b.psi, b.pressure, b.lists, sim.params, accel])
+    sim.launch(pressure_accelerations_kernel(b.extrapolates_pressure), n, [s.x, s.rho, s.pressure, sim.fluid_nb.lists, b.x, b.psi, b.pressure, b.lists, sim.params, accel])
     a = accel.numpy()[:n]
     print(f"{'layer y [m]':>11} {'a_y - g, interior [m/s^2]':>26} {'a_x next to the left wall':>26}")
     for y in np.unique(np.round(x[:, 1], 4)):

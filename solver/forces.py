@@ -16,6 +16,8 @@ and, for wall friction nu_w, the same sum over boundary particles with u_b = 0
 and volume psi_b / rho0.
 """
 
+import functools
+
 import warp as wp
 
 from .kernels import cubic_grad_w, cubic_w
@@ -39,99 +41,116 @@ def wall_viscosity_pair(ui: wp.vec3, psi_b: float, d: wp.vec3, g: wp.vec3, eps: 
     return (p.boundary_viscosity_coeff * psi_b / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
 
 
-@wp.kernel
-def compute_accelerations(
-    x: wp.array(dtype=wp.vec3),
-    u: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    pressure: wp.array(dtype=float),
-    fluid: NeighborList,
-    bx: wp.array(dtype=wp.vec3),
-    bpsi: wp.array(dtype=float),
-    bpressure: wp.array(dtype=float),
-    bnd: NeighborList,
-    p: SphParams,
-    terms: int,
-    accel: wp.array(dtype=wp.vec3),
-):
-    """a_i = the sum of the terms selected by the bit mask (TERM_PRESSURE | TERM_VISCOSITY | TERM_GRAVITY)."""
-    i = wp.tid()
-    include_pressure = terms & TERM_PRESSURE
-    include_viscosity = terms & TERM_VISCOSITY
-    xi = x[i]
-    ui = u[i]
-    rhoi = rho[i]
-    pi_term = float(0.0)
-    if include_pressure != 0:
-        pi_term = pressure[i] / (rhoi * rhoi)
-    ri = p.tensile_coeff * wp.max(-pi_term, 0.0)
-    eps = 0.01 * p.support * p.support
-    a = wp.vec3(0.0)
-    if (terms & TERM_GRAVITY) != 0:
-        a = p.gravity
-    k = int(0)
-    k_end = fluid.count[i]
-    while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
-        j = fluid.index[i, k]
-        if j != i:
-            d = pair_vector(xi, x[j], p)
+@functools.lru_cache(maxsize=None)
+def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
+    """The force pass's kernel; ``wall_pressure``: the wall term carries p_b (``boundary.pressure = "adami"``), else Akinci's p_i alone."""
+
+    def compute_accelerations(
+        x: wp.array(dtype=wp.vec3),
+        u: wp.array(dtype=wp.vec3),
+        rho: wp.array(dtype=float),
+        pressure: wp.array(dtype=float),
+        fluid: NeighborList,
+        bx: wp.array(dtype=wp.vec3),
+        bpsi: wp.array(dtype=float),
+        bpressure: wp.array(dtype=float),
+        bnd: NeighborList,
+        p: SphParams,
+        terms: int,
+        accel: wp.array(dtype=wp.vec3),
+    ):
+        """a_i = the sum of the terms selected by the bit mask (TERM_PRESSURE | TERM_VISCOSITY | TERM_GRAVITY)."""
+        i = wp.tid()
+        include_pressure = terms & TERM_PRESSURE
+        include_viscosity = terms & TERM_VISCOSITY
+        xi = x[i]
+        ui = u[i]
+        rhoi = rho[i]
+        pi_term = float(0.0)
+        if include_pressure != 0:
+            pi_term = pressure[i] / (rhoi * rhoi)
+        ri = p.tensile_coeff * wp.max(-pi_term, 0.0)
+        eps = 0.01 * p.support * p.support
+        a = wp.vec3(0.0)
+        if (terms & TERM_GRAVITY) != 0:
+            a = p.gravity
+        k = int(0)
+        k_end = fluid.count[i]
+        while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
+            j = fluid.index[i, k]
+            if j != i:
+                d = pair_vector(xi, x[j], p)
+                g = cubic_grad_w(d, p.support)
+                if include_pressure != 0:
+                    rhoj = rho[j]
+                    pj_term = pressure[j] / (rhoj * rhoj)
+                    a -= p.mass * (pi_term + pj_term) * g
+                    rij = ri + p.tensile_coeff * wp.max(-pj_term, 0.0)
+                    if rij > 0.0:
+                        fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref
+                        a -= p.mass * rij * (fw * fw * fw * fw) * g
+                if include_viscosity != 0 and p.viscosity_coeff > 0.0:
+                    a += viscosity_pair(ui, u[j], rho[j], d, g, eps, p)
+            k += 1
+        k = int(0)
+        k_end = bnd.count[i]
+        while k < k_end:
+            b = bnd.index[i, k]
+            d = pair_vector(xi, bx[b], p)
             g = cubic_grad_w(d, p.support)
             if include_pressure != 0:
+                if wp.static(wall_pressure):
+                    a -= bpsi[b] * (pi_term + bpressure[b] / (rhoi * rhoi)) * g
+                else:
+                    a -= bpsi[b] * pi_term * g
+            if include_viscosity != 0 and p.boundary_viscosity_coeff > 0.0:
+                a += wall_viscosity_pair(ui, bpsi[b], d, g, eps, p)
+            k += 1
+        accel[i] = a
+
+    return wp.kernel(compute_accelerations, module="unique")
+
+
+
+@functools.lru_cache(maxsize=None)
+def pressure_accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
+    """The pressure part of the force pass alone (PCISPH's inner loop), with or without the wall's p_b."""
+
+    def pressure_accelerations(
+        x: wp.array(dtype=wp.vec3),
+        rho: wp.array(dtype=float),
+        pressure: wp.array(dtype=float),
+        fluid: NeighborList,
+        bx: wp.array(dtype=wp.vec3),
+        bpsi: wp.array(dtype=float),
+        bpressure: wp.array(dtype=float),
+        bnd: NeighborList,
+        p: SphParams,
+        accel_p: wp.array(dtype=wp.vec3),
+    ):
+        """The pressure part of :func:`compute_accelerations` alone (PCISPH's inner loop)."""
+        i = wp.tid()
+        xi = x[i]
+        rhoi = rho[i]
+        pi_term = pressure[i] / (rhoi * rhoi)
+        a = wp.vec3(0.0)
+        k = int(0)
+        k_end = fluid.count[i]
+        while k < k_end:
+            j = fluid.index[i, k]
+            if j != i:
                 rhoj = rho[j]
-                pj_term = pressure[j] / (rhoj * rhoj)
-                a -= p.mass * (pi_term + pj_term) * g
-                rij = ri + p.tensile_coeff * wp.max(-pj_term, 0.0)
-                if rij > 0.0:
-                    fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref
-                    a -= p.mass * rij * (fw * fw * fw * fw) * g
-            if include_viscosity != 0 and p.viscosity_coeff > 0.0:
-                a += viscosity_pair(ui, u[j], rho[j], d, g, eps, p)
-        k += 1
-    k = int(0)
-    k_end = bnd.count[i]
-    while k < k_end:
-        b = bnd.index[i, k]
-        d = pair_vector(xi, bx[b], p)
-        g = cubic_grad_w(d, p.support)
-        if include_pressure != 0:
-            a -= bpsi[b] * (pi_term + bpressure[b] / (rhoi * rhoi)) * g
-        if include_viscosity != 0 and p.boundary_viscosity_coeff > 0.0:
-            a += wall_viscosity_pair(ui, bpsi[b], d, g, eps, p)
-        k += 1
-    accel[i] = a
+                a -= p.mass * (pi_term + pressure[j] / (rhoj * rhoj)) * cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+            k += 1
+        k = int(0)
+        k_end = bnd.count[i]
+        while k < k_end:
+            b = bnd.index[i, k]
+            if wp.static(wall_pressure):
+                a -= bpsi[b] * (pi_term + bpressure[b] / (rhoi * rhoi)) * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+            else:
+                a -= bpsi[b] * pi_term * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+            k += 1
+        accel_p[i] = a
 
-
-@wp.kernel
-def pressure_accelerations(
-    x: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    pressure: wp.array(dtype=float),
-    fluid: NeighborList,
-    bx: wp.array(dtype=wp.vec3),
-    bpsi: wp.array(dtype=float),
-    bpressure: wp.array(dtype=float),
-    bnd: NeighborList,
-    p: SphParams,
-    accel_p: wp.array(dtype=wp.vec3),
-):
-    """The pressure part of :func:`compute_accelerations` alone (PCISPH's inner loop)."""
-    i = wp.tid()
-    xi = x[i]
-    rhoi = rho[i]
-    pi_term = pressure[i] / (rhoi * rhoi)
-    a = wp.vec3(0.0)
-    k = int(0)
-    k_end = fluid.count[i]
-    while k < k_end:
-        j = fluid.index[i, k]
-        if j != i:
-            rhoj = rho[j]
-            a -= p.mass * (pi_term + pressure[j] / (rhoj * rhoj)) * cubic_grad_w(pair_vector(xi, x[j], p), p.support)
-        k += 1
-    k = int(0)
-    k_end = bnd.count[i]
-    while k < k_end:
-        b = bnd.index[i, k]
-        a -= bpsi[b] * (pi_term + bpressure[b] / (rhoi * rhoi)) * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
-        k += 1
-    accel_p[i] = a
+    return wp.kernel(pressure_accelerations, module="unique")

@@ -16,7 +16,7 @@ import pytest
 
 from devices import DEVICE
 from paths import SCENES
-from turbsph.solver.forces import pressure_accelerations
+from turbsph.solver.forces import pressure_accelerations_kernel
 from turbsph.solver.scene import load_scene
 from turbsph.solver.simulation import Simulation
 
@@ -29,7 +29,7 @@ def net_acceleration(wall_pressure: str):
     s.pressure.assign(np.concatenate([sim.model.rest_density * 9.81 * (top - x[:, 1]), np.zeros(s.capacity - n)]).astype(np.float32))
     b.update_pressure(sim.launch, s.x, s.rho, s.pressure, sim.params, True)
     accel = type(s.accel)(shape=s.capacity, dtype=s.accel.dtype, device=s.device)
-    sim.launch(pressure_accelerations, n, [s.x, s.rho, s.pressure, sim.fluid_nb.lists, b.x, b.psi, b.pressure, b.lists, sim.params, accel])
+    sim.launch(pressure_accelerations_kernel(b.extrapolates_pressure), n, [s.x, s.rho, s.pressure, sim.fluid_nb.lists, b.x, b.psi, b.pressure, b.lists, sim.params, accel])
     a = accel.numpy()[:n] + np.asarray(sim.scene.gravity)
     interior = (x[:, 0] > 3 * d) & (x[:, 0] < x[:, 0].max() - 2 * d)
     layer = lambda k: np.abs(x[:, 1] - x[:, 1].min() - k * d) < 1e-4  # noqa: E731

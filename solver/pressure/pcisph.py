@@ -165,16 +165,16 @@ class PCISPHSolver:
         self.totals = wp.zeros(5, dtype=float, device=dev)
 
     def forces_nonpressure(self) -> None:
-        from ..forces import compute_accelerations
+        from ..forces import accelerations_kernel
 
         s, b = self.state, self.boundary
-        self.launch(compute_accelerations, s.count,
+        self.launch(accelerations_kernel(b.extrapolates_pressure), s.count,
                     [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.terms_nonpressure, self.accel_np])
         self.reducer.max_length(self.accel_np, s.count, s.max_accel)
 
     def predict_correct(self) -> None:
         """One iteration's launches: predict x*, rho*, correct p (error into ``error_stats``), a_p."""
-        from ..forces import pressure_accelerations
+        from ..forces import pressure_accelerations_kernel
 
         s, n, b = self.state, self.state.count, self.boundary
         clamp = 1 if self.cfg.clamp_negative_pressure else 0
@@ -184,7 +184,7 @@ class PCISPHSolver:
                     [self.x_pred, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure])
         self.reducer.compression_stats(self.rho_pred, n, self.model.rest_density, self.error_stats)
         b.update_pressure(self.launch, s.x, self.rho_pred, s.pressure, self.params, self.cfg.clamp_negative_pressure)
-        self.launch(pressure_accelerations, n, [s.x, self.rho_pred, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.accel_p])
+        self.launch(pressure_accelerations_kernel(b.extrapolates_pressure), n, [s.x, self.rho_pred, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.accel_p])
 
     def solve(self) -> None:
         """Iterate until the mean compression < max_density_error and the peak < max_peak_density_error (host test)."""

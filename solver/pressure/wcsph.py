@@ -79,10 +79,10 @@ class WCSPHSolver:
         self.boundary.update_pressure(self.launch, s.x, s.rho, s.pressure, self.params, self.tait.clamp_negative != 0)
 
     def forces(self) -> None:
-        from ..forces import compute_accelerations
+        from ..forces import accelerations_kernel
 
         s, b = self.state, self.boundary
-        self.launch(compute_accelerations, s.count,
+        self.launch(accelerations_kernel(b.extrapolates_pressure), s.count,
                     [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.terms, s.accel])
         self.reducer.max_length(s.accel, s.count, s.max_accel)
 
