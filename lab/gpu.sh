@@ -49,6 +49,11 @@ case "$MODE" in
 esac
 
 export PYTHONPATH=$ROOT${PYTHONPATH:+:$PYTHONPATH}
+if ! python -c "import turbsph.solver" 2>/dev/null; then  # not pip-installed here: the package's layout by links
+  SHIM=${TMPDIR:-/tmp}/turbsph_shim; mkdir -p "$SHIM/turbsph"
+  for p in solver vtk_io pipelines sample_scenes; do ln -sfn "$ROOT/$p" "$SHIM/turbsph/$p"; done
+  export PYTHONPATH=$SHIM:$PYTHONPATH
+fi
 python -c "import warp" 2>/dev/null || { note "Warp is not importable here: install warp-lang first (lab/README.md)"; exit 2; }
 DEVICE=${DEVICE:-cuda}
 { nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader 2>/dev/null || echo "no nvidia-smi here"; } | tee "$OUT/gpu.txt"
