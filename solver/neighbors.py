@@ -211,8 +211,8 @@ class NeighborSearch:
         self.lists.max_count = max_neighbors
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
         # range launches: range r raises its own flag (CPU atomics are not atomic across threads), folded after
-        self._overflow_parts = wp.zeros(max(self.launch.threads, 1), dtype=wp.int32, device=device)
-        self._overflow_views = [self._overflow_parts[r : r + 1] for r in range(self.launch.threads)]
+        self._overflow_parts = wp.zeros(self.launch.max_ranges, dtype=wp.int32, device=device)
+        self._overflow_views = [self._overflow_parts[r : r + 1] for r in range(self.launch.max_ranges)]
 
     def build_grid(self, source_x: wp.array) -> None:
         self.grid.build(source_x)

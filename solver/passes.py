@@ -9,9 +9,10 @@ Range launches on the CPU. Warp's CPU backend runs one launch on one thread (a s
 launch index), so a step would use one core. A kernel marked :func:`range_safe` gets a *range twin*:
 the same kernel with an extra last argument ``first: int`` and ``i = wp.tid()`` read as
 ``i = wp.tid() + first`` (generated from the kernel's own source; the kernel and its call sites stay as
-they are). On a CPU device :class:`Launcher` splits such a launch into ``threads`` contiguous index ranges,
-launches the twin once per range from a persistent thread pool (a Warp CPU launch is a ctypes call, which
-releases the GIL) and joins them before it returns, so the passes keep their order. Every particle is
+they are). On a CPU device :class:`Launcher` splits such a launch into contiguous index ranges (up to
+``RANGES_PER_THREAD`` per thread), launches the twin once per range from ``threads`` threads (this one
+and a persistent pool; a Warp CPU launch is a ctypes call, which releases the GIL) and joins them before
+it returns, so the passes keep their order. Every particle is
 still computed by the same code from the same inputs, so the results are bitwise those of one launch.
 Kernels not marked (atomics, scatters, prefix sums, reductions: anything whose result depends on the
 order in which indices run) launch whole, as before. CUDA launches, and any launch while a graph is being
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import ast
 import inspect
+import itertools
 import os
 import threading
 import time
@@ -43,6 +45,9 @@ Pass = tuple[str, Callable[[], None]]
 THREADS_ENV = "TURBSPH_CPU_THREADS"
 #: fewest launch indices per range: a smaller launch runs whole (a range launch costs ~20 us of Python)
 MIN_PER_RANGE = 256
+#: index ranges per thread: the threads take ranges as they come free, so a thread that the OS holds back
+#: (another process on its core), or a range of costlier particles, leaves the rest to the others
+RANGES_PER_THREAD = 4
 #: a launch whose serial run is estimated below this [s] runs whole: waking a pool thread costs tens of us on
 #: an idle machine and a scheduler slice on a busy one (measured on the 2-core VM: a 0.2 ms kick became 1.2 ms)
 MIN_SPLIT_SECONDS = 1.0e-3
@@ -200,12 +205,17 @@ class Launcher:
     def __call__(self, kernel, dim: int, inputs: list, block_dim: int | None = None) -> None:
         self.ranges(kernel, dim, lambda r, n: inputs, block_dim)
 
+    @property
+    def max_ranges(self) -> int:
+        """The most ranges one launch is cut into (``threads`` x :data:`RANGES_PER_THREAD`; 1 on one thread)."""
+        return 1 if self.threads == 1 else self.threads * RANGES_PER_THREAD
+
     def range_count(self, kernel, dim) -> int:
         """How many ranges a launch of ``kernel`` over ``dim`` indices runs in (1: one whole launch): 1 on one thread,
         for a kernel not marked range-safe, while capturing a graph, and for a launch too small to gain."""
         if self.threads == 1 or range_twin(kernel) is None or not isinstance(dim, int) or self.device.is_capturing:
             return 1
-        n = max(1, min(self.threads, dim // self.min_per_range))
+        n = max(1, min(self.max_ranges, dim // self.min_per_range))
         cost = self._cost.get(range_twin(kernel), 0.0)
         if n > 1 and cost is not None and 0.0 < cost * dim < self.min_split_seconds:
             return 1
@@ -213,7 +223,8 @@ class Launcher:
 
     def ranges(self, kernel, dim: int, inputs_of: Callable[[int, int], list], block_dim: int | None = None) -> int:
         """Launch ``kernel`` over ``dim`` indices as :meth:`range_count` ranges, range r with ``inputs_of(r, n)``;
-        returns n. With n == 1 it is one launch of ``kernel`` itself (``inputs_of(0, 1)``)."""
+        returns n. With n == 1 it is one launch of ``kernel`` itself (``inputs_of(0, 1)``). The ranges run on
+        ``threads`` threads (this one and the pool's), each taking the next range until none is left."""
         bd = self.block_dim if block_dim is None else block_dim
         n = self.range_count(kernel, dim)
         if n == 1:
@@ -233,11 +244,19 @@ class Launcher:
                 run(r)
             self._cost[twin] = (time.perf_counter() - t0) / dim if twin in self._cost else None
             return n
-        futures = [_pool(self.threads - 1).submit(run, r) for r in range(1, n)]
+        taken = itertools.count()  # next() on it is atomic under the GIL: each range is taken once
+
+        def work():
+            for r in iter(lambda: next(taken), None):
+                if r >= n:
+                    return
+                run(r)
+
+        futures = [_pool(self.threads - 1).submit(work) for _ in range(min(self.threads, n) - 1)]
         error = None
         try:
-            run(0)
-        except BaseException as err:  # join the other ranges before raising
+            work()
+        except BaseException as err:  # join the other threads before raising
             error = err
         for f in futures:
             try:

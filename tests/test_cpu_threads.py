@@ -102,7 +102,7 @@ def test_every_index_runs_exactly_once(threads, dim):
     ref = wp.zeros(dim, dtype=float, device="cpu")
     wp.launch(_churn, dim, inputs=[x, y, dim, ref, wp.zeros(dim, dtype=wp.int32, device="cpu")], device="cpu")
     assert np.array_equal(out.numpy().view(np.uint32), ref.numpy().view(np.uint32))
-    assert launch.range_count(_churn, dim) == max(1, min(threads, dim // launch.min_per_range))
+    assert launch.range_count(_churn, dim) == (1 if threads == 1 else max(1, min(4 * threads, dim // launch.min_per_range)))
 
 
 def test_range_safe_refuses_what_it_cannot_split():
@@ -135,7 +135,7 @@ def test_kernels_not_marked_launch_whole():
 
     assert range_twin(plain) is None
     assert Launcher("cpu", threads=4).range_count(plain, 100_000) == 1
-    assert Launcher("cpu", threads=4).range_count(_churn, 100_000) == 4
+    assert Launcher("cpu", threads=4).range_count(_churn, 100_000) == 16  # passes.RANGES_PER_THREAD per thread
     x, y, out, hits = _arrays(4096)
     slow_only = Launcher("cpu", threads=2, min_split_seconds=10.0)  # nothing takes 10 s: measured, then whole
     for _ in range(2):
