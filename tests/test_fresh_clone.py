@@ -48,7 +48,8 @@ def test_a_fresh_clone_installs_and_runs_from_anywhere(tmp_path):
     assert str(venv) in where.stdout and str(clone) not in where.stdout
     # the reference data the accuracy cases read travel with the installed package
     _run([bin_dir / "python", "-c", "from turbsph.pipelines.validation import load_surge_front, load_tgv3d_reference; "
-          "assert load_surge_front() and len(load_tgv3d_reference()) > 10"], cwd=work, env=env)
+          "assert load_surge_front() and len(load_tgv3d_reference()) > 10; "
+          "from turbsph.pipelines.bench.spheric import load_reference; assert len(load_reference()['times']) > 100"], cwd=work, env=env)
     turbsph = bin_dir / "turbsph"
     _run([turbsph, "run", clone / "sample_scenes" / "quick.toml", "--frames", "4", "--out", "quick", "--device", "cpu", "--quiet"], cwd=work, env=env)
     assert (work / "quick" / "quick.pvd").exists() and (work / "quick" / "run.json").exists()
