@@ -29,6 +29,7 @@ from __future__ import annotations
 import ast
 import inspect
 import itertools
+import math
 import os
 import threading
 import time
@@ -48,6 +49,8 @@ MIN_PER_RANGE = 256
 #: index ranges per thread: the threads take ranges as they come free, so a thread that the OS holds back
 #: (another process on its core), or a range of costlier particles, leaves the rest to the others
 RANGES_PER_THREAD = 4
+#: serial launches timed (after the first, which loads the module) before a kernel is split; the fastest counts
+TIMED_LAUNCHES = 3
 #: a launch whose serial run is estimated below this [s] runs whole: waking a pool thread costs tens of us on
 #: an idle machine and a scheduler slice on a busy one (measured on the 2-core VM: a 0.2 ms kick became 1.2 ms)
 MIN_SPLIT_SECONDS = 1.0e-3
@@ -181,7 +184,7 @@ class Launcher:
     ``threads``: CPU threads per launch; None (default) reads ``TURBSPH_CPU_THREADS``, else every core this
     process may use (:func:`default_cpu_threads`); always 1 on CUDA. 1 is the serial path of old.
     ``min_per_range``, ``min_split_seconds``: a launch splits only into ranges of at least that many indices,
-    and only when its serial time (measured at its second launch) is at least that long.
+    and only when its serial time (the fastest of its 2nd to 4th launches, run serially) is at least that long.
     """
 
     device: object
@@ -189,7 +192,7 @@ class Launcher:
     threads: int | None = None
     min_per_range: int = MIN_PER_RANGE
     min_split_seconds: float | None = None  # None: MIN_SPLIT_SECONDS
-    # per range twin: None once loaded (first launch), then the measured serial seconds per index (second launch)
+    # per range twin: (serial launches timed so far, the fastest serial seconds per index)
     _cost: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -216,8 +219,8 @@ class Launcher:
         if self.threads == 1 or range_twin(kernel) is None or not isinstance(dim, int) or self.device.is_capturing:
             return 1
         n = max(1, min(self.max_ranges, dim // self.min_per_range))
-        cost = self._cost.get(range_twin(kernel), 0.0)
-        if n > 1 and cost is not None and 0.0 < cost * dim < self.min_split_seconds:
+        timed, cost = self._cost.get(range_twin(kernel), (0, 0.0))
+        if n > 1 and timed >= TIMED_LAUNCHES and cost * dim < self.min_split_seconds:
             return 1
         return n
 
@@ -237,12 +240,14 @@ class Launcher:
         def run(r):
             wp.launch(twin, dim=bounds[r + 1] - bounds[r], inputs=args[r], device=self.device, block_dim=bd)
 
-        if twin not in self._cost or self._cost[twin] is None:
-            # the first launch loads (maybe compiles) the module, the second is timed: both on this thread only
+        timed, cost = self._cost.get(twin, (-1, math.inf))
+        if timed < TIMED_LAUNCHES:
+            # the first launch loads (maybe compiles) the module, the next TIMED_LAUNCHES are timed: this thread only
             t0 = time.perf_counter()
             for r in range(n):
                 run(r)
-            self._cost[twin] = (time.perf_counter() - t0) / dim if twin in self._cost else None
+            seconds = (time.perf_counter() - t0) / dim
+            self._cost[twin] = (timed + 1, cost if timed < 0 else min(cost, seconds))
             return n
         taken = itertools.count()  # next() on it is atomic under the GIL: each range is taken once
 

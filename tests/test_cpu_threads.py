@@ -96,9 +96,9 @@ def test_warp_concurrent_launches_of_one_kernel_are_the_serial_results():
 def test_every_index_runs_exactly_once(threads, dim):
     x, y, out, hits = _arrays(dim, seed=dim)
     launch = Launcher("cpu", threads=threads, min_split_seconds=0.0)
-    for _ in range(3):  # the first two launches of a twin run its ranges one after another (load, timing), the third on the pool
+    for _ in range(6):  # the first 4 launches of a twin run its ranges one after another (load, timing), then the pool
         launch(_churn, dim, [x, y, dim, out, hits])
-    assert (hits.numpy() == 3).all(), np.flatnonzero(hits.numpy() != 3)[:5]
+    assert (hits.numpy() == 6).all(), np.flatnonzero(hits.numpy() != 6)[:5]
     ref = wp.zeros(dim, dtype=float, device="cpu")
     wp.launch(_churn, dim, inputs=[x, y, dim, ref, wp.zeros(dim, dtype=wp.int32, device="cpu")], device="cpu")
     assert np.array_equal(out.numpy().view(np.uint32), ref.numpy().view(np.uint32))
@@ -138,7 +138,8 @@ def test_kernels_not_marked_launch_whole():
     assert Launcher("cpu", threads=4).range_count(_churn, 100_000) == 16  # passes.RANGES_PER_THREAD per thread
     x, y, out, hits = _arrays(4096)
     slow_only = Launcher("cpu", threads=2, min_split_seconds=10.0)  # nothing takes 10 s: measured, then whole
-    for _ in range(2):
+    for _ in range(1 + passes.TIMED_LAUNCHES):
+        assert slow_only.range_count(_churn, 4096) == 8
         slow_only(_churn, 4096, [x, y, 4096, out, hits])
     assert slow_only.range_count(_churn, 4096) == 1
 
@@ -208,7 +209,7 @@ def test_overflow_flag_folds_to_the_serial_value(monkeypatch):
         search = NeighborSearch(capacity=4000, max_neighbors=8, radius=0.15, periodic=False, device="cpu", bounds=((0, 0, 0), (1, 1, 1)),
                                 launch=Launcher("cpu", threads=threads, min_split_seconds=0.0))
         search.build_grid(x)
-        for _ in range(3):  # the first two launches of the twin run its ranges one after another, the third on the pool
+        for _ in range(6):  # the first 4 launches of the twin run its ranges one after another, then the pool
             search.query(x, x, 4000, params)
         got.append((int(search.overflow.numpy()[0]), search.lists.count.numpy().copy(), search.lists.index.numpy().copy()))
     assert got[0][0] > 8
