@@ -20,8 +20,10 @@ from .health import SimulationError
 from .kernels import cubic_w
 from .model import WALL_LAYERS, SphParams
 from .neighbors import NeighborList, NeighborSearch, pair_vector
+from .passes import range_safe
 
 
+@range_safe
 @wp.kernel
 def wall_pressure(
     bx: wp.array(dtype=wp.vec3),

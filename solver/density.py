@@ -5,6 +5,7 @@ import warp as wp
 from .kernels import cubic_w
 from .model import SphParams
 from .neighbors import NeighborList, pair_vector
+from .passes import range_safe
 
 
 @wp.func
@@ -35,6 +36,7 @@ def density_at(
     return rho
 
 
+@range_safe
 @wp.kernel
 def compute_density(
     x: wp.array(dtype=wp.vec3),

@@ -23,6 +23,7 @@ import warp as wp
 from .kernels import cubic_grad_w, cubic_w
 from .model import SphParams
 from .neighbors import NeighborList, pair_vector
+from .passes import range_safe
 
 TERM_PRESSURE = wp.constant(1)
 TERM_VISCOSITY = wp.constant(2)
@@ -108,7 +109,7 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
             k += 1
         accel[i] = a
 
-    return wp.kernel(compute_accelerations, module="unique")
+    return range_safe(wp.kernel(compute_accelerations, module="unique"))
 
 
 
@@ -153,4 +154,4 @@ def pressure_accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
             k += 1
         accel_p[i] = a
 
-    return wp.kernel(pressure_accelerations, module="unique")
+    return range_safe(wp.kernel(pressure_accelerations, module="unique"))

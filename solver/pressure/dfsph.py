@@ -30,6 +30,7 @@ import warp as wp
 from ..kernels import cubic_grad_w
 from ..model import SphParams
 from ..neighbors import NeighborList, pair_vector
+from ..passes import range_safe
 from .pcisph import PCISPHSolver, add_arrays, pcisph_loop_continue, pcisph_loop_start
 
 MIN_NEIGHBORS_FOR_DIVERGENCE = wp.constant(20)  # particle deficiency (free surface, splashes): no divergence solve
@@ -37,6 +38,7 @@ WARM_START_CAP = wp.constant(0.00025)  # SPlisHSPlasH's cap on the warm-start ka
 WARM_START_SCALE = wp.constant(0.5)  # the previous step's kappa, halved (a full warm start overshot in the still tank)
 
 
+@range_safe
 @wp.kernel
 def dfsph_factor(
     x: wp.array(dtype=wp.vec3),
@@ -97,6 +99,7 @@ def density_rate(i: int, xi: wp.vec3, vi: wp.vec3, x: wp.array(dtype=wp.vec3), v
     return d
 
 
+@range_safe
 @wp.kernel
 def divergence_source(
     x: wp.array(dtype=wp.vec3),
@@ -123,6 +126,7 @@ def divergence_source(
     kappa[i] = kv
 
 
+@range_safe
 @wp.kernel
 def density_source(
     x: wp.array(dtype=wp.vec3),
@@ -149,12 +153,14 @@ def density_source(
     kappa[i] = k
 
 
+@range_safe
 @wp.kernel
 def predict_velocity(v_half: wp.array(dtype=wp.vec3), accel_np: wp.array(dtype=wp.vec3), dt: wp.array(dtype=float), v_star: wp.array(dtype=wp.vec3)):
     i = wp.tid()
     v_star[i] = v_half[i] + dt[0] * accel_np[i]
 
 
+@range_safe
 @wp.kernel
 def kappa_acceleration(
     x: wp.array(dtype=wp.vec3),
@@ -188,6 +194,7 @@ def kappa_acceleration(
     accel[i] = a
 
 
+@range_safe
 @wp.kernel
 def jacobi_update(
     x: wp.array(dtype=wp.vec3),
@@ -227,12 +234,14 @@ def jacobi_update(
     residual[i] = 1.0 + per_step
 
 
+@range_safe
 @wp.kernel
 def add_velocity(v: wp.array(dtype=wp.vec3), accel: wp.array(dtype=wp.vec3), dt: wp.array(dtype=float)):
     i = wp.tid()
     v[i] = v[i] + dt[0] * accel[i]
 
 
+@range_safe
 @wp.kernel
 def store_kappa(kappa: wp.array(dtype=float), dt: wp.array(dtype=float), power: int, stored: wp.array(dtype=float)):
     """kappa dt^power: the warm start of the next step, independent of the step size."""
@@ -244,6 +253,7 @@ def store_kappa(kappa: wp.array(dtype=float), dt: wp.array(dtype=float), power: 
     stored[i] = s
 
 
+@range_safe
 @wp.kernel
 def kappa_to_pressure(kappa: wp.array(dtype=float), rho: wp.array(dtype=float), rest_density: float, pressure: wp.array(dtype=float)):
     """p = kappa rho^2 / rho0 (the frames' pressure field)."""

@@ -14,8 +14,10 @@ import warp as wp
 from ..density import density_at
 from ..model import SphParams
 from ..neighbors import NeighborList
+from ..passes import range_safe
 
 
+@range_safe
 @wp.kernel
 def predict_positions(
     x: wp.array(dtype=wp.vec3),
@@ -30,6 +32,7 @@ def predict_positions(
     x_pred[i] = x[i] + h * (v_half[i] + h * (accel_np[i] + accel_p[i]))
 
 
+@range_safe
 @wp.kernel
 def correct_pressure(
     x_pred: wp.array(dtype=wp.vec3),
@@ -60,6 +63,7 @@ def correct_pressure(
     pressure[i] = pr
 
 
+@range_safe
 @wp.kernel
 def add_arrays(a: wp.array(dtype=wp.vec3), b: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3)):
     i = wp.tid()

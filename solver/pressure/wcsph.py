@@ -2,6 +2,8 @@
 
 import warp as wp
 
+from ..passes import range_safe
+
 
 @wp.struct
 class TaitParams:
@@ -12,6 +14,7 @@ class TaitParams:
     clamp_negative: int  # 1: p = max(p, 0)
 
 
+@range_safe
 @wp.kernel
 def tait_pressure(rho: wp.array(dtype=float), tp: TaitParams, pressure: wp.array(dtype=float)):
     """p = B ((rho / rho0)^gamma - 1) + p_background."""
