@@ -120,7 +120,7 @@ class _OffsetTid(ast.NodeTransformer):
 def range_safe(kernel=None, *, per_range_atomics: bool = False):
     """Mark a 1-D kernel as safe to launch in index ranges (see the module docstring); returns the kernel.
 
-    Use as a decorator above ``@wp.kernel`` (or call it on a kernel a factory makes). The twin is made here,
+    Use as a decorator above the ``wp.kernel`` decorator (or call it on a kernel a factory makes). The twin is made here,
     in the kernel's own module, so the module compiles once with both. A kernel whose source mentions an
     atomic is refused unless ``per_range_atomics``: the caller then gives every range its own atomic
     targets (:meth:`Launcher.ranges`, as the neighbour search does with its overflow flag).
