@@ -155,3 +155,12 @@ def pressure_accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
         accel_p[i] = a
 
     return range_safe(wp.kernel(pressure_accelerations, module="unique"))
+
+
+@range_safe
+@wp.kernel
+def add_external_force(accel: wp.array(dtype=wp.vec3), external: wp.array(dtype=wp.vec3)):
+    """accel_i += f_ext_i of the previous step, then f_ext_i = 0 (``turbulence.external_force = "before_solve"``)."""
+    i = wp.tid()
+    accel[i] = accel[i] + external[i]
+    external[i] = wp.vec3(0.0)

@@ -348,6 +348,10 @@ class TurbulenceSettings:
     normal: ScaleSettings = field(default_factory=ScaleSettings, metadata=_doc("normal-scale vorticity (SPH curl, Eq. 3)"))
     small: SmallScaleSettings = field(default_factory=SmallScaleSettings, metadata=_doc("small-scale vorticity (SSV model)"))
     kernel_output: bool = field(default=False, metadata=_doc("write the instant-kernel positions of every frame as their own series (Figure 4)"))
+    external_force: Literal["after_solve", "before_solve"] = field(
+        default="after_solve",
+        metadata=_doc("where f_ext (confinement, and the viscosity on the Hermite u_t) enters: after_solve adds this step's f_ext to u_{t+1/2} and a_t after the pressure solve; before_solve adds it to the next step's non-pressure forces, so the pressure solve and the Hermite tangents see it (one step late)"),
+    )
 
     def __post_init__(self):
         _check(self.hermite_threshold >= 0.0, "hermite_threshold", "must be >= 0")

@@ -136,7 +136,8 @@ class Simulation:
                                            boundary=self.boundary, launch=self.launch, periodic=periodic)
         self.pressure = solver_class(scene.solver.method)(
             scene, model, state=s, params=self.params, fluid=self.fluid_nb, boundary=self.boundary, reducer=self.reducer,
-            launch=self.launch, stats=self.stats, viscosity_in_forces=not self.turbulence.replaces_viscosity)
+            launch=self.launch, stats=self.stats, viscosity_in_forces=not self.turbulence.replaces_viscosity,
+            external=self.turbulence.pending_external_force)
         self.method = self.pressure.name
         self.sound_speed = self.pressure.sound_speed
         self.control = self._step_control()

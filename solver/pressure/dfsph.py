@@ -268,7 +268,8 @@ class DFSPHSolver:
     name = "dfsph"
     sound_speed = 0.0
 
-    def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool):
+    def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
+        self.external = external  # the previous step's f_ext, added to a_np (turbulence.external_force = "before_solve")
         if scene.boundary.pressure != "akinci":
             from ..health import SimulationError
 

@@ -124,9 +124,10 @@ class PCISPHSolver:
     name = "pcisph"
     sound_speed = 0.0
 
-    def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool):
+    def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
         from ..forces import TERM_GRAVITY, TERM_VISCOSITY
 
+        self.external = external  # the previous step's f_ext, added to a_np (turbulence.external_force = "before_solve")
         n, dev = state.capacity, state.device
         self.cfg = scene.solver.pcisph
         self.model = model
@@ -169,11 +170,13 @@ class PCISPHSolver:
         self.totals = wp.zeros(5, dtype=float, device=dev)
 
     def forces_nonpressure(self) -> None:
-        from ..forces import accelerations_kernel
+        from ..forces import accelerations_kernel, add_external_force
 
         s, b = self.state, self.boundary
         self.launch(accelerations_kernel(b.extrapolates_pressure), s.count,
                     [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.terms_nonpressure, self.accel_np])
+        if self.external is not None:
+            self.launch(add_external_force, s.count, [self.accel_np, self.external])
         self.reducer.max_length(self.accel_np, s.count, s.max_accel)
 
     def predict_correct(self) -> None:

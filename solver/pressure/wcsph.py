@@ -44,7 +44,8 @@ class WCSPHSolver:
 
     name = "wcsph"
 
-    def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool):
+    def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
+        self.external = external  # the previous step's f_ext, added to a_t (turbulence.external_force = "before_solve")
         from ..forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY
         from ..model import expected_max_speed
 
@@ -82,11 +83,13 @@ class WCSPHSolver:
         self.boundary.update_pressure(self.launch, s.x, s.rho, s.pressure, self.params, self.tait.clamp_negative != 0)
 
     def forces(self) -> None:
-        from ..forces import accelerations_kernel
+        from ..forces import accelerations_kernel, add_external_force
 
         s, b = self.state, self.boundary
         self.launch(accelerations_kernel(b.extrapolates_pressure), s.count,
                     [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.terms, s.accel])
+        if self.external is not None:
+            self.launch(add_external_force, s.count, [s.accel, self.external])
         self.reducer.max_length(s.accel, s.count, s.max_accel)
 
     def read_device_totals(self, frame_end: bool) -> None:

@@ -55,6 +55,8 @@ class TurbulenceMethod:
         self.hermite_viscosity = cfg.hermite and model.viscosity > 0
         self.active = cfg.hermite or bool(self.scales)
         self.kernels = None
+        self.external_before_solve = self.active and cfg.external_force == "before_solve"
+        self.accel_ext = None
         if not self.active:
             return
         self.accel_ext = wp.zeros(cap, dtype=wp.vec3, device=dev)
@@ -118,7 +120,8 @@ class TurbulenceMethod:
         if self.scales:
             out.append(("vorticity evolution (Eq. 12)", self._evolve))
             out.append(("vorticity confinement (Eq. 6)", self._confine))
-        out.append(("external force", self._apply))
+        if not self.external_before_solve:
+            out.append(("external force", self._apply))
         return out
 
     @property
@@ -164,13 +167,21 @@ class TurbulenceMethod:
         s = self.state
         self.launch(apply_external_force, s.count, [s.v_half, s.accel, self.accel_ext, s.dt])
 
+    @property
+    def pending_external_force(self):
+        """f_ext held for the next step's non-pressure forces (``external_force = "before_solve"``), else None."""
+        return self.accel_ext if self.external_before_solve else None
+
     def per_particle_arrays(self) -> list:
         """State this method carries between steps (compacted with the particles when some leave)."""
-        return [sc.carried for sc in self.scales.values()]
+        return [sc.carried for sc in self.scales.values()] + ([self.accel_ext] if self.external_before_solve else [])
 
     def carried_arrays(self) -> dict:
-        """The carried vorticity of each enabled scale by name (what a checkpoint stores)."""
-        return {name: sc.carried for name, sc in self.scales.items()}
+        """The carried vorticity of each enabled scale by name, and the pending f_ext under "before_solve" (what a checkpoint stores)."""
+        out = {name: sc.carried for name, sc in self.scales.items()}
+        if self.external_before_solve:
+            out["external_force"] = self.accel_ext
+        return out
 
     # ------------------------------------------------------------------ frames
 
