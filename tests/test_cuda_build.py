@@ -15,6 +15,7 @@ MODULES = [
     "turbsph.solver.density",
     "turbsph.solver.forces",
     "turbsph.solver.advection",
+    "turbsph.solver.boundary",
     "turbsph.solver.pressure.wcsph",
     "turbsph.solver.pressure.pcisph",
     "turbsph.solver.pressure.dfsph",

@@ -56,7 +56,6 @@ class TurbulenceMethod:
         self.active = cfg.hermite or bool(self.scales)
         self.kernels = None
         self.external_before_solve = self.active and cfg.external_force == "before_solve"
-        self.accel_ext = None
         if not self.active:
             return
         self.accel_ext = wp.zeros(cap, dtype=wp.vec3, device=dev)
