@@ -40,7 +40,6 @@ from turbsph.pipelines.figure_cli import add_analyze_command, add_figure_command
 from turbsph.pipelines.run_arguments import add_run_command
 from turbsph.pipelines.run_command import cmd_run
 from turbsph.pipelines.surface_command import add_surface_command, cmd_surface
-from turbsph.pipelines.warp_setup import init_warp as _init_warp  # noqa: F401 - pipelines/bench/common.py imports it from here
 
 _Parser = OneLineParser  # the parser class of every subcommand (usage errors: one line, exit 2)
 

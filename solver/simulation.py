@@ -470,6 +470,13 @@ class Simulation:
         """Boundary (wall and obstacle) particles."""
         return self.boundary.count
 
+    def neighbor_counts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per fluid particle, the lengths of its current fluid list (itself included) and boundary list (host copies)."""
+        n = self.state.count
+        fluid = self.fluid_nb.lists.count.numpy()[:n]
+        boundary = self.boundary.lists.count.numpy()[:n] if self.boundary.present else np.zeros(n, dtype=np.int32)
+        return fluid, boundary
+
     @property
     def boundary_x(self) -> np.ndarray:
         """Boundary particle positions (host, float64)."""

@@ -147,9 +147,9 @@ def spacing_for_count(scene_path, target: int, overrides: Sequence[str] = ()) ->
 
 def init_warp():
     """Warp, initialised as ``turbsph run`` does it: no banner, no "Module ... load" lines, no driver noise."""
-    from turbsph.pipelines.cli import _init_warp  # the CLI's one initialisation (imported late: the CLI imports this package)
+    from turbsph.pipelines.warp_setup import init_warp as cli_init_warp  # the CLI's one initialisation
 
-    return _init_warp()
+    return cli_init_warp()
 
 
 def resolve_device(requested: Optional[str]) -> str:

@@ -97,17 +97,12 @@ def time_steps(sim, *, warmup_steps: int, batch: int, min_seconds: float, simula
 def neighbor_counts(sim) -> dict:
     """Mean neighbours per fluid particle in the current lists: fluid-fluid (self included) and fluid-boundary.
 
-    Reads the Simulation's list counts (``fluid_nb`` and ``boundary.lists``; read only, one host copy each).
+    From :meth:`Simulation.neighbor_counts` (one host copy of each list's counts).
     """
-    n = sim.particle_count
-    if n == 0:
+    if sim.particle_count == 0:
         return {"neighbors_fluid_per_particle": 0.0, "neighbors_boundary_per_particle": 0.0}
-    fluid = sim.fluid_nb.lists.count.numpy()[:n]
-    boundary = sim.boundary.lists.count.numpy()[:n] if sim.boundary_count else None
-    return {
-        "neighbors_fluid_per_particle": float(fluid.mean()),
-        "neighbors_boundary_per_particle": float(boundary.mean()) if boundary is not None else 0.0,
-    }
+    fluid, boundary = sim.neighbor_counts()
+    return {"neighbors_fluid_per_particle": float(fluid.mean()), "neighbors_boundary_per_particle": float(boundary.mean())}
 
 
 def measure_size(scene_path, *, target: int | None, variant: str, device: str, warmup_steps: int, batch: int,
