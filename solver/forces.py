@@ -100,10 +100,10 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
             d = pair_vector(xi, bx[b], p)
             g = cubic_grad_w(d, p.support)
             if include_pressure != 0:
+                wall_term = pi_term  # Akinci: the fluid particle's own p_i
                 if wp.static(wall_pressure):
-                    a -= bpsi[b] * (pi_term + bpressure[b] / (rhoi * rhoi)) * g
-                else:
-                    a -= bpsi[b] * pi_term * g
+                    wall_term = pi_term + bpressure[b] / (rhoi * rhoi)
+                a -= bpsi[b] * wall_term * g
             if include_viscosity != 0 and p.boundary_viscosity_coeff > 0.0:
                 a += wall_viscosity_pair(ui, bpsi[b], d, g, eps, p)
             k += 1
@@ -147,10 +147,10 @@ def pressure_accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
         k_end = bnd.count[i]
         while k < k_end:
             b = bnd.index[i, k]
+            wall_term = pi_term  # Akinci: the fluid particle's own p_i
             if wp.static(wall_pressure):
-                a -= bpsi[b] * (pi_term + bpressure[b] / (rhoi * rhoi)) * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
-            else:
-                a -= bpsi[b] * pi_term * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+                wall_term = pi_term + bpressure[b] / (rhoi * rhoi)
+            a -= bpsi[b] * wall_term * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
             k += 1
         accel_p[i] = a
 

@@ -274,7 +274,7 @@ class DFSPHSolver:
             from ..health import SimulationError
 
             raise SimulationError('boundary.pressure = "adami" is not implemented for DFSPH yet; use "akinci" or solver.method = "pcisph" / "wcsph"')
-        from ..forces import TERM_GRAVITY, TERM_VISCOSITY
+        from ..forces import TERM_GRAVITY, TERM_VISCOSITY, accelerations_kernel
 
         n, dev = state.capacity, state.device
         self.cfg = scene.solver.dfsph
@@ -282,6 +282,7 @@ class DFSPHSolver:
         self.state, self.params, self.fluid, self.boundary = state, params, fluid, boundary
         self.reducer, self.launch, self.stats = reducer, launch, stats
         self.terms_nonpressure = (int(TERM_VISCOSITY) if viscosity_in_forces else 0) | int(TERM_GRAVITY)
+        self.forces_kernel = accelerations_kernel(boundary.extrapolates_pressure)  # for PCISPH's non-pressure pass below
         z1 = lambda: wp.zeros(n, dtype=float, device=dev)  # noqa: E731
         z3 = lambda: wp.zeros(n, dtype=wp.vec3, device=dev)  # noqa: E731
         self.factor, self.kappa, self.source, self.residual = z1(), z1(), z1(), z1()

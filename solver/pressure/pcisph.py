@@ -125,7 +125,7 @@ class PCISPHSolver:
     sound_speed = 0.0
 
     def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
-        from ..forces import TERM_GRAVITY, TERM_VISCOSITY
+        from ..forces import TERM_GRAVITY, TERM_VISCOSITY, accelerations_kernel, pressure_accelerations_kernel
 
         self.external = external  # the previous step's f_ext, added to a_np (turbulence.external_force = "before_solve")
         n, dev = state.capacity, state.device
@@ -134,6 +134,8 @@ class PCISPHSolver:
         self.state, self.params, self.fluid, self.boundary = state, params, fluid, boundary
         self.reducer, self.launch, self.stats = reducer, launch, stats
         self.terms_nonpressure = (int(TERM_VISCOSITY) if viscosity_in_forces else 0) | int(TERM_GRAVITY)
+        self.forces_kernel = accelerations_kernel(boundary.extrapolates_pressure)
+        self.pressure_kernel = pressure_accelerations_kernel(boundary.extrapolates_pressure)
         self.x_pred = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.rho_pred = wp.zeros(n, dtype=float, device=dev)
         self.accel_np = wp.zeros(n, dtype=wp.vec3, device=dev)
@@ -170,10 +172,10 @@ class PCISPHSolver:
         self.totals = wp.zeros(5, dtype=float, device=dev)
 
     def forces_nonpressure(self) -> None:
-        from ..forces import accelerations_kernel, add_external_force
+        from ..forces import add_external_force
 
         s, b = self.state, self.boundary
-        self.launch(accelerations_kernel(b.extrapolates_pressure), s.count,
+        self.launch(self.forces_kernel, s.count,
                     [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.terms_nonpressure, self.accel_np])
         if self.external is not None:
             self.launch(add_external_force, s.count, [self.accel_np, self.external])
@@ -181,8 +183,6 @@ class PCISPHSolver:
 
     def predict_correct(self) -> None:
         """One iteration's launches: predict x*, rho*, correct p (error into ``error_stats``), a_p."""
-        from ..forces import pressure_accelerations_kernel
-
         s, n, b = self.state, self.state.count, self.boundary
         clamp = 1 if self.cfg.clamp_negative_pressure else 0
         self.error_stats.zero_()
@@ -191,7 +191,7 @@ class PCISPHSolver:
                     [self.x_pred, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure])
         self.reducer.compression_stats(self.rho_pred, n, self.model.rest_density, self.error_stats)
         b.update_pressure(self.launch, s.x, self.rho_pred, s.pressure, self.params, self.cfg.clamp_negative_pressure)
-        self.launch(pressure_accelerations_kernel(b.extrapolates_pressure), n, [s.x, self.rho_pred, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.accel_p])
+        self.launch(self.pressure_kernel, n, [s.x, self.rho_pred, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.accel_p])
 
     def solve(self) -> None:
         """Iterate until the mean compression < max_density_error and the peak < max_peak_density_error (host test)."""

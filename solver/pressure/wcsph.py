@@ -46,7 +46,7 @@ class WCSPHSolver:
 
     def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
         self.external = external  # the previous step's f_ext, added to a_t (turbulence.external_force = "before_solve")
-        from ..forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY
+        from ..forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY, accelerations_kernel
         from ..model import expected_max_speed
 
         ws = scene.solver.wcsph
@@ -56,6 +56,7 @@ class WCSPHSolver:
         self.state, self.params, self.fluid, self.boundary = state, params, fluid, boundary
         self.reducer, self.launch, self.stats = reducer, launch, stats
         self.terms = int(TERM_PRESSURE) | (int(TERM_VISCOSITY) if viscosity_in_forces else 0) | int(TERM_GRAVITY)
+        self.forces_kernel = accelerations_kernel(boundary.extrapolates_pressure)
 
     @staticmethod
     def bytes_per_particle(scene) -> int:
@@ -83,10 +84,10 @@ class WCSPHSolver:
         self.boundary.update_pressure(self.launch, s.x, s.rho, s.pressure, self.params, self.tait.clamp_negative != 0)
 
     def forces(self) -> None:
-        from ..forces import accelerations_kernel, add_external_force
+        from ..forces import add_external_force
 
         s, b = self.state, self.boundary
-        self.launch(accelerations_kernel(b.extrapolates_pressure), s.count,
+        self.launch(self.forces_kernel, s.count,
                     [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.terms, s.accel])
         if self.external is not None:
             self.launch(add_external_force, s.count, [s.accel, self.external])
