@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import warp as wp
 
 from turbsph.solver.scene import load_scene
 from turbsph.solver.simulation import Simulation
@@ -39,7 +40,7 @@ def balance(overrides: list[str]) -> None:
     top = x[:, 1].max() + 0.5 * d
     s.pressure.assign(np.concatenate([sim.model.rest_density * 9.81 * (top - x[:, 1]), np.zeros(s.capacity - n)]).astype(np.float32))
     b.update_pressure(sim.launch, s.x, s.rho, s.pressure, sim.params, True)
-    accel = type(s.accel)(shape=s.capacity, dtype=s.accel.dtype, device=s.device)
+    accel = wp.zeros_like(s.accel)
     sim.launch(pressure_accelerations_kernel(b.extrapolates_pressure), n, [s.x, s.rho, s.pressure, sim.fluid_nb.lists, b.x, b.psi, b.pressure, b.lists, sim.params, accel])
     a = accel.numpy()[:n]
     print(f"{'layer y [m]':>11} {'a_y - g, interior [m/s^2]':>26} {'a_x next to the left wall':>26}")

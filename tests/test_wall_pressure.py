@@ -12,6 +12,7 @@ layer then reads -4.8 m/s^2: the floor test failed; the side-wall test passed, a
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 import pytest
 
 from devices import DEVICE
@@ -28,7 +29,7 @@ def net_acceleration(wall_pressure: str):
     top = x[:, 1].max() + 0.5 * d
     s.pressure.assign(np.concatenate([sim.model.rest_density * 9.81 * (top - x[:, 1]), np.zeros(s.capacity - n)]).astype(np.float32))
     b.update_pressure(sim.launch, s.x, s.rho, s.pressure, sim.params, True)
-    accel = type(s.accel)(shape=s.capacity, dtype=s.accel.dtype, device=s.device)
+    accel = wp.zeros_like(s.accel)
     sim.launch(pressure_accelerations_kernel(b.extrapolates_pressure), n, [s.x, s.rho, s.pressure, sim.fluid_nb.lists, b.x, b.psi, b.pressure, b.lists, sim.params, accel])
     a = accel.numpy()[:n] + np.asarray(sim.scene.gravity)
     interior = (x[:, 0] > 3 * d) & (x[:, 0] < x[:, 0].max() - 2 * d)

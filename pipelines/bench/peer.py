@@ -85,16 +85,15 @@ SPH_CASES = {
                   "solver": {"DFSPH": {"minIterations": 2, "maxIterations": 100, "maxError": 0.05, "maxIterationsV": 100,
                                        "maxErrorV": 0.1, "enableDivergenceSolver": True}}},
 }
+# our DFSPH at SPlisHSPlasH's DFSPH tolerances: maxError 0.05 % (mean density error), maxErrorV 0.1 % (per time step)
+DFSPH_AT_THEIR_TOLERANCES = ["solver.method=dfsph", "solver.dfsph.max_density_error=0.0005", "solver.dfsph.max_divergence_error=0.001"]
 # Our cases: ``--set`` overrides on the scene.
 OUR_CASES = {
     "ours_pcisph": {"label": "turbsph PCISPH (conventional)", "sets": CONVENTIONAL},
     "ours_wcsph": {"label": "turbsph WCSPH (conventional)", "sets": ["solver.method=wcsph"] + CONVENTIONAL},
     "ours_method": {"label": "turbsph PCISPH + turbulence method (scene default)", "sets": []},
-    # DFSPH at SPlisHSPlasH's tolerances: maxError 0.05 % (mean density error), maxErrorV 0.1 % (per time step)
-    "ours_dfsph": {"label": "turbsph DFSPH (conventional)", "sets": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.0005",
-                                                                     "solver.dfsph.max_divergence_error=0.001"] + CONVENTIONAL},
-    "ours_dfsph_method": {"label": "turbsph DFSPH + turbulence method", "sets": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.0005",
-                                                                                "solver.dfsph.max_divergence_error=0.001"]},
+    "ours_dfsph": {"label": "turbsph DFSPH (conventional)", "sets": DFSPH_AT_THEIR_TOLERANCES + CONVENTIONAL},
+    "ours_dfsph_method": {"label": "turbsph DFSPH + turbulence method", "sets": DFSPH_AT_THEIR_TOLERANCES},
 }
 # back to back, each pair of like solvers next to each other
 DEFAULT_CASES = ["sph_wcsph", "ours_wcsph", "sph_pcisph", "ours_pcisph", "sph_dfsph", "ours_method"]
