@@ -255,20 +255,19 @@ def poiseuille_profile(eta: np.ndarray, t: float, *, force: float, nu: float, ha
 
 
 def shear_viscosity_lattice_factor(support_factor: float = 2.0) -> float:
-    """Discrete/continuum ratio of the solver's SPH viscosity (forces.py: 2(d+2) nu sum V (u_ij.x_ij)/(r^2+0.01H^2) grad W)
-    for a shear flow u_x(y) = y^2 on the rest lattice: the share of nu a laminar shear flow feels (0.70 at H = 2d)."""
+    """Discrete/continuum ratio of the solver's SPH viscosity (forces.py, Morris et al. 1997:
+    nu sum m (rho_i + rho_j)/(rho_i rho_j) (x_ij . grad W)/(r^2 + 0.01 H^2) u_ij) for the shear flow u_x(y) = y^2
+    on the rest lattice: the share of nu a laminar shear flow feels (1.02 at H = 2d)."""
     from turbsph.solver.kernels import cubic_grad_w_np, cubic_w_np, lattice_offsets
-    from turbsph.solver.model import VISCOSITY_DIM_FACTOR
 
     H = support_factor
     off = lattice_offsets(1.0, H)
     volume = 1.0 / float(cubic_w_np(np.linalg.norm(off, axis=1), H).sum())
     off = off[np.linalg.norm(off, axis=1) > 1e-12]
     xij = -off
-    uij = np.zeros_like(off)
-    uij[:, 0] = -off[:, 1] ** 2
-    coeff = (uij * xij).sum(axis=1) / ((xij**2).sum(axis=1) + 0.01 * H * H)
-    lap = VISCOSITY_DIM_FACTOR * volume * (coeff[:, None] * cubic_grad_w_np(xij, H)).sum(axis=0)[0]
+    uij_x = -off[:, 1] ** 2
+    weight = (xij * cubic_grad_w_np(xij, H)).sum(axis=1) / ((xij**2).sum(axis=1) + 0.01 * H * H)
+    lap = 2.0 * volume * (weight * uij_x).sum()
     return float(lap / 2.0)
 
 

@@ -60,6 +60,36 @@ def wall_pressure(
     bpressure[b] = pb
 
 
+@range_safe
+@wp.kernel
+def wall_velocity(
+    bx: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    u: wp.array(dtype=wp.vec3),
+    fluid_of_wall: NeighborList,
+    p: SphParams,
+    bvelocity: wp.array(dtype=wp.vec3),
+):
+    """Adami et al. (2012) no-slip, walls at rest: u_b = 2 u_w - (sum_f u_f W_bf) / sum_f W_bf with u_w = 0, so the
+    velocity interpolated across the wall face vanishes there (0 where b has no fluid neighbour)."""
+    b = wp.tid()
+    xb = bx[b]
+    weight = float(0.0)
+    us = wp.vec3(0.0)
+    k = int(0)
+    k_end = fluid_of_wall.count[b]
+    while k < k_end:
+        f = fluid_of_wall.index[b, k]
+        w = cubic_w(wp.length(pair_vector(xb, x[f], p)), p.support)
+        weight += w
+        us += w * u[f]
+        k += 1
+    ub = wp.vec3(0.0)
+    if weight > 0.0:
+        ub = -us / weight
+    bvelocity[b] = ub
+
+
 def obstacle_shapes(scene) -> list:
     """The scene's obstacles as geometry shapes (meshes read from their files)."""
     shapes = []
@@ -120,6 +150,11 @@ def sample_boundary(scene, shapes, spacing: float) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros((0, 3))
 
 
+def needs_wall_velocity(scene) -> bool:
+    """The wall friction uses extrapolated wall velocities (a wall pass each time the viscosity is computed)."""
+    return scene.boundary.viscosity > 0.0 and scene.boundary.wall_velocity == "extrapolated"
+
+
 class Boundary:
     """The boundary particles of one run: host positions, device positions and psi_b, and the fluid->boundary lists.
 
@@ -134,7 +169,8 @@ class Boundary:
         self.points = sample_boundary(scene, self.shapes, model.spacing)  # float64 host copy
         self.x = self.psi = self.search = None
         self.extrapolates_pressure = scene.boundary.pressure == "adami"
-        self.pressure = self.wall_search = None
+        self.extrapolates_velocity = needs_wall_velocity(scene)
+        self.pressure = self.velocity = self.wall_search = None
 
     @property
     def count(self) -> int:
@@ -151,9 +187,9 @@ class Boundary:
         return count * (12 + 4 + 4 + 4 + model.boundary_self_capacity * 4)
 
     @staticmethod
-    def bytes_for_pressure(count: int, model, scene) -> int:
-        """Device bytes of the wall -> fluid lists of ``boundary.pressure = "adami"`` (0 otherwise)."""
-        return count * (4 + 4 * model.neighbor_capacity) if scene.boundary.pressure == "adami" else 0
+    def bytes_for_extrapolation(count: int, model, scene) -> int:
+        """Device bytes of the wall -> fluid lists that ``boundary.pressure = "adami"`` and the extrapolated wall velocity need (0 otherwise)."""
+        return count * (4 + 4 * model.neighbor_capacity) if (scene.boundary.pressure == "adami" or needs_wall_velocity(scene)) else 0
 
     def allocate(self, device, params, *, fluid_capacity: int, periodic: bool, cells_per_radius: int, layout, domain) -> None:
         """Device arrays, the boundary grid and psi_b (Akinci et al. 2012); the lists are filled by :meth:`query`."""
@@ -163,6 +199,7 @@ class Boundary:
         self.x = wp.array(pts, dtype=wp.vec3, device=device)
         self.psi = wp.zeros(nb, dtype=float, device=device)
         self.pressure = wp.zeros(nb, dtype=float, device=device)  # p_b: stays 0 with Akinci's wall term
+        self.velocity = wp.zeros(nb, dtype=wp.vec3, device=device)  # u_b: stays 0 unless extrapolated
         bounds = (self.points.min(axis=0), self.points.max(axis=0)) if self.present else domain
         self.search = NeighborSearch(capacity=fluid_capacity, max_neighbors=m.neighbor_capacity, radius=m.support, periodic=periodic,
                                      device=device, bounds=bounds, source_capacity=nb, cells_per_radius=cells_per_radius, layout=layout)
@@ -198,8 +235,8 @@ class Boundary:
                 self.wall_search.query(fluid_x, self.x, self.count, params, block_dim)
 
     def share_fluid_grid(self, fluid_search: NeighborSearch, params, *, periodic: bool) -> None:
-        """With ``boundary.pressure = "adami"``: the wall -> fluid lists, over the fluid's own cell grid."""
-        if not (self.extrapolates_pressure and self.present):
+        """With ``boundary.pressure = "adami"`` or the extrapolated wall velocity: the wall -> fluid lists, over the fluid's own cell grid."""
+        if not ((self.extrapolates_pressure or self.extrapolates_velocity) and self.present):
             return
         self.wall_search = NeighborSearch(capacity=self.count, max_neighbors=self.model.neighbor_capacity, radius=self.model.support,
                                           periodic=periodic, device=self.x.device, grid=fluid_search.grid, layout=fluid_search.layout)
@@ -208,9 +245,14 @@ class Boundary:
 
     def update_pressure(self, launch, fluid_x, rho, pressure, params, clamp_negative: bool) -> None:
         """p_b of every wall particle from its fluid neighbours (:func:`wall_pressure`); nothing with Akinci's term."""
-        if self.wall_search is not None:
+        if self.extrapolates_pressure and self.wall_search is not None:
             launch(wall_pressure, self.count, [self.x, fluid_x, rho, pressure, self.wall_search.lists, params, 1 if clamp_negative else 0, self.pressure])
 
+
+    def update_velocity(self, launch, fluid_x, fluid_u, params) -> None:
+        """u_b of every wall particle from its fluid neighbours' velocities ``fluid_u`` (:func:`wall_velocity`); nothing unless extrapolated."""
+        if self.extrapolates_velocity and self.wall_search is not None:
+            launch(wall_velocity, self.count, [self.x, fluid_x, fluid_u, self.wall_search.lists, params, self.velocity])
 
     def obstacle_meshes(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """(name, points, triangles) surfaces of the obstacles, for output beside the series."""

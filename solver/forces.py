@@ -10,10 +10,12 @@ Where pressure is negative (periodic flows without pressure clamping), the
 artificial pressure of Monaghan (2000) counters the tensile instability:
     a_i -= m sum_j R_ij (W_ij / W(d))^4 grad W_ij,  R_ij = eps (|p_i|/rho_i^2 [p_i<0] + |p_j|/rho_j^2 [p_j<0])
 
-Viscosity (the SPH Laplacian of Monaghan 2005, for a physical kinematic nu):
-    a_i^v = 2(d+2) nu sum_j (m/rho_j) (u_ij . x_ij) / (|x_ij|^2 + 0.01 H^2) grad W_ij
-and, for wall friction nu_w, the same sum over boundary particles with u_b = 0
-and volume psi_b / rho0.
+Viscosity (the laminar SPH viscosity of Morris, Fox & Zhu 1997, Eq. 8 there, for a constant kinematic nu):
+    a_i^v = nu sum_j m (rho_i + rho_j)/(rho_i rho_j) (x_ij . grad W_ij) / (|x_ij|^2 + 0.01 H^2) u_ij
+which is nu lap(u) to second order with the same lattice weight in every direction (Monaghan's
+2(d+2) nu (u_ij . x_ij) form gives 0.70 nu in shear and 1.19 nu in compression on the H = 2d lattice);
+for wall friction nu_w, the same sum over boundary particles b with mass psi_b, rho_b = rho_i and their
+velocity u_b (0, or extrapolated for no slip: solver/boundary.py ``wall_velocity``).
 """
 
 import functools
@@ -31,15 +33,15 @@ TERM_GRAVITY = wp.constant(4)
 
 
 @wp.func
-def viscosity_pair(ui: wp.vec3, uj: wp.vec3, rhoj: float, d: wp.vec3, g: wp.vec3, eps: float, p: SphParams) -> wp.vec3:
-    """Fluid neighbour j's share of a_i^v (the SPH Laplacian above); eps = 0.01 H^2."""
-    return (p.viscosity_coeff * p.mass / rhoj * wp.dot(ui - uj, d) / (wp.dot(d, d) + eps)) * g
+def viscosity_pair(ui: wp.vec3, uj: wp.vec3, rhoi: float, rhoj: float, d: wp.vec3, g: wp.vec3, eps: float, p: SphParams) -> wp.vec3:
+    """Fluid neighbour j's share of a_i^v (Morris et al. 1997, above); eps = 0.01 H^2."""
+    return (p.viscosity * p.mass * (rhoi + rhoj) / (rhoi * rhoj) * wp.dot(d, g) / (wp.dot(d, d) + eps)) * (ui - uj)
 
 
 @wp.func
-def wall_viscosity_pair(ui: wp.vec3, psi_b: float, d: wp.vec3, g: wp.vec3, eps: float, p: SphParams) -> wp.vec3:
-    """Boundary particle b's share of the wall friction (u_b = 0, volume psi_b / rho0)."""
-    return (p.boundary_viscosity_coeff * psi_b / p.rest_density * wp.dot(ui, d) / (wp.dot(d, d) + eps)) * g
+def wall_viscosity_pair(uib: wp.vec3, rhoi: float, psi_b: float, d: wp.vec3, g: wp.vec3, eps: float, p: SphParams) -> wp.vec3:
+    """Boundary particle b's share of the wall friction (Morris's pair with mass psi_b and rho_b = rho_i); uib = u_i - u_b."""
+    return (2.0 * p.boundary_viscosity * psi_b / rhoi * wp.dot(d, g) / (wp.dot(d, d) + eps)) * uib
 
 
 @functools.lru_cache(maxsize=None)
@@ -55,6 +57,7 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
         bx: wp.array(dtype=wp.vec3),
         bpsi: wp.array(dtype=float),
         bpressure: wp.array(dtype=float),
+        bvelocity: wp.array(dtype=wp.vec3),
         bnd: NeighborList,
         p: SphParams,
         terms: int,
@@ -90,8 +93,8 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
                     if rij > 0.0:
                         fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref
                         a -= p.mass * rij * (fw * fw * fw * fw) * g
-                if include_viscosity != 0 and p.viscosity_coeff > 0.0:
-                    a += viscosity_pair(ui, u[j], rho[j], d, g, eps, p)
+                if include_viscosity != 0 and p.viscosity > 0.0:
+                    a += viscosity_pair(ui, u[j], rhoi, rho[j], d, g, eps, p)
             k += 1
         k = int(0)
         k_end = bnd.count[i]
@@ -104,8 +107,8 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
                 if wp.static(wall_pressure):
                     wall_term = pi_term + bpressure[b] / (rhoi * rhoi)
                 a -= bpsi[b] * wall_term * g
-            if include_viscosity != 0 and p.boundary_viscosity_coeff > 0.0:
-                a += wall_viscosity_pair(ui, bpsi[b], d, g, eps, p)
+            if include_viscosity != 0 and p.boundary_viscosity > 0.0:
+                a += wall_viscosity_pair(ui - bvelocity[b], rhoi, bpsi[b], d, g, eps, p)
             k += 1
         accel[i] = a
 

@@ -36,7 +36,7 @@ def estimated_bytes(scene, model, capacity: int, boundary_count: int) -> int:
     grids = estimated_grid_bytes(scene.domain.lo, scene.domain.hi, model.support, capacity, cells)  # fluid
     pad = (0.5 + WALL_LAYERS) * model.spacing  # the wall layers lie outside the domain
     grids += estimated_grid_bytes([v - pad for v in scene.domain.lo], [v + pad for v in scene.domain.hi], model.support, boundary_count, cells)
-    return capacity * per + Boundary.bytes_for(boundary_count, model) + Boundary.bytes_for_pressure(boundary_count, model, scene) + grids + SLACK_BYTES
+    return capacity * per + Boundary.bytes_for(boundary_count, model) + Boundary.bytes_for_extrapolation(boundary_count, model, scene) + grids + SLACK_BYTES
 
 
 def free_bytes(device):

@@ -17,7 +17,6 @@ from .kernels import cubic_grad_w_np, cubic_w_np, lattice_offsets
 from .scene import Scene
 
 WALL_LAYERS = 2  # lattice layers sampled for the domain walls
-VISCOSITY_DIM_FACTOR = 2.0 * (3 + 2)  # 2(d+2), d = 3: Monaghan's SPH Laplacian for a physical viscosity
 FLUID_NEIGHBORS_AT_2D = 96  # list capacity per particle at H = 2d (33 on the rest lattice)
 BOUNDARY_SELF_NEIGHBORS_AT_2D = 128  # boundary-boundary lists (psi_b), denser surface sampling
 
@@ -35,8 +34,8 @@ class SphParams:
     spacing: float  # particle spacing d [m]
     mass: float  # fluid particle mass m [kg]
     rest_density: float  # rho0 [kg/m^3]
-    viscosity_coeff: float  # 2(d+2) nu [m^2/s]
-    boundary_viscosity_coeff: float  # 2(d+2) nu_wall [m^2/s]
+    viscosity: float  # kinematic viscosity nu [m^2/s] (Morris et al. 1997, forces.py)
+    boundary_viscosity: float  # wall friction nu_wall [m^2/s]
     gravity: wp.vec3  # [m/s^2]
     domain_lo: wp.vec3  # [m]
     domain_hi: wp.vec3  # [m]
@@ -110,8 +109,8 @@ class Model:
         p.spacing = self.spacing
         p.mass = self.mass
         p.rest_density = self.rest_density
-        p.viscosity_coeff = VISCOSITY_DIM_FACTOR * self.viscosity
-        p.boundary_viscosity_coeff = VISCOSITY_DIM_FACTOR * self.boundary_viscosity
+        p.viscosity = self.viscosity
+        p.boundary_viscosity = self.boundary_viscosity
         p.gravity = wp.vec3(*self.gravity)
         p.domain_lo = wp.vec3(*self.domain_lo)
         p.domain_hi = wp.vec3(*self.domain_hi)

@@ -115,23 +115,31 @@ def test_poiseuille_series_solution():
 def test_poiseuille_start_up_matches_the_series_solution():
     """WCSPH, 20 layers across the channel (d = 0.05 m, Re 20), t = 0.5 D^2/nu, against the series solution.
 
-    Measured 2026-12-12 (CPU): L2 relative profile error 0.195, centre speed 14 % high, cross-flow rms
-    0.09 % of U. The error is the SPH viscosity operator: on the rest lattice at H = 2d it gives 0.70 of nu
-    in shear (validation.shear_viscosity_lattice_factor), and against the solution for 0.70 nu the error is
-    0.067 (the rest is wall slip). Bounds: 0.25 / 0.20 / 0.01.
+    Measured 2026-12-17 (CPU): L2 relative profile error 0.0124, centre speed +1.0 %, cross-flow rms 0.01 % of U
+    (40 layers: 0.0100, +0.9 %). Target (accurate core): L2 <= 3 % at 20 layers. Bounds: 0.003 < L2 < 0.03,
+    |centre speed error| < 0.025. Seen failing on purpose: the wall particles' velocity held at zero
+    (``boundary.wall_velocity = "zero"``, the fluid slips half a spacing: L2 0.097, centre +5.2 %), and Monaghan's
+    2(d+2) nu (u_ij . x_ij) viscosity in place of Morris's (0.70 nu in shear on the lattice: L2 0.104, +9.7 %).
     """
     r = v.run_poiseuille()
     print({k: x for k, x in r.items() if not isinstance(x, list)})
     assert r["t_end_viscous"] == pytest.approx(0.5)
     assert r["particles"] == 600
-    assert r["l2_end"] < 0.25
-    assert 0.0 < r["umax_error_end"] < 0.20  # the SPH channel runs fast (too little shear viscosity), never slow
+    assert 0.003 < r["l2_end"] < 0.03
+    assert abs(r["umax_error_end"]) < 0.025
     assert r["cross_flow"] < 0.01
     prof = np.array(r["profile_u"])
     assert len(prof) == 20
     assert np.allclose(prof, prof[::-1], atol=0.02 * prof.max())  # symmetric about the centre line
     half = prof[:10]
     assert (np.diff(half) > 0).all()  # rises monotonically from the wall to the centre
+
+
+def test_sph_viscosity_gives_nu_in_shear_on_the_lattice():
+    """Morris's operator (forces.py) on the rest lattice for u_x = y^2: 0.99 of nu at H = 2d, 0.97 at H = 3d
+    (the 0.01 H^2 softening); Monaghan's 2(d+2) nu (u_ij . x_ij) form, which it replaced, gives 0.70 (fails)."""
+    assert 0.98 < v.shear_viscosity_lattice_factor(2.0) < 1.01
+    assert 0.96 < v.shear_viscosity_lattice_factor(3.0) < 1.0
 
 
 def test_levels_select_configurations(tmp_path):

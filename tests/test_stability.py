@@ -1,6 +1,6 @@
 """The stability benchmark (pipelines/bench/stability.py), in a tiny version.
 
-The quick dam break at 4 cm spacing (420 particles), a few frames per trial:
+The quick dam break at 3 cm spacing (936 particles), a few frames per trial:
 an unstable CFL must end in ``SimulationError`` whose one-line message says
 what, at which step, at which time, and where (a particle position), with no
 non-finite frame before it; a stable CFL must reach its last frame. Then one
@@ -16,7 +16,7 @@ import pytest
 
 from turbsph.pipelines.bench import stability as bs
 
-TINY = ("particles.spacing=0.04",)
+TINY = ("particles.spacing=0.03",)
 FRAMES = 5
 PCISPH = ('solver.method="pcisph"', "solver.max_dt=1.0", *bs.TURBULENCE_OFF, *TINY)
 
@@ -83,19 +83,19 @@ def test_benchmark_entry_point_writes_json_and_markdown(tmp_path):
     md.write_text(f"# Stability\n\nhand-written text\n\n{bs.RESULTS_BEGIN}\nold\n{bs.RESULTS_END}\n\nmore text\n")
     out = tmp_path / "stability.json"
     code = _main([
-        "--frames", "5", "--set", "particles.spacing=0.04", "--solvers", "pcisph", "--turbulence", "off", "--tol", "0.5", "--scan", "0.5",
-        "--epsilons", "0,5", "--runaway", "0.4", "--json", str(out), "--markdown", str(md), "--machine", "test VM",
+        "--frames", "5", "--set", "particles.spacing=0.03", "--solvers", "pcisph", "--turbulence", "off", "--tol", "0.5", "--scan", "0.5",
+        "--epsilons", "0,5", "--runaway", "0.5", "--json", str(out), "--markdown", str(md), "--machine", "test VM",
     ])
     assert code == 0
     result = json.loads(out.read_text())
-    assert result["machine"]["description"] == "test VM" and result["particles"] == 420
+    assert result["machine"]["description"] == "test VM" and result["particles"] == 936
     assert {"cpu", "logical_cpus", "warp", "device"} <= set(result["machine"]) and result["detector_failures"] == []
     (sweep,) = result["cfl_sweeps"]
     assert sweep["solver"] == "pcisph" and sweep["smallest_unstable_cfl"] == 1.0
     conf = result["confinement"]
     assert [t["epsilon"] for t in conf["trials"]] == [0.0, 5.0]
     assert conf["trials"][1]["class"] == "runaway", "a low runaway factor stops the strong-confinement trial"
-    assert conf["safe_epsilon_max"] == 0.0 and conf["first_unbounded_epsilon"] == 5.0
+    assert conf["safe_epsilon_max"] == 0.0 and conf["first_unbounded_epsilon"] == 5.0, conf["trials"][0]
     text = md.read_text()
     assert text.startswith("# Stability\n\nhand-written text") and text.rstrip().endswith("more text")
     assert "old" not in text and "### Largest stable CFL number" in text and "| PCISPH | off |" in text

@@ -43,7 +43,7 @@ def _walk(sim, omega_normal=None, tau=None, u_prime=None, omega_small=None):
     wp.launch(
         vorticity_walk(False, omega_normal is not None, ssv),
         dim=sim.state.count,
-        inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, b.x, b.psi, b.lists, sim.params,
+        inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, b.x, b.psi, b.velocity, b.lists, sim.params,
                 tau, u_prime, None, omega_normal, omega_small],
         device=DEVICE,
     )

@@ -269,6 +269,7 @@ class DFSPHSolver:
     sound_speed = 0.0
 
     def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
+        self.viscosity_in_forces = viscosity_in_forces  # the force pass carries the viscosity (and the wall velocity it needs)
         self.external = external  # the previous step's f_ext, added to a_np (turbulence.external_force = "before_solve")
         if scene.boundary.pressure != "akinci":
             from ..health import SimulationError

@@ -127,6 +127,7 @@ class PCISPHSolver:
     def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
         from ..forces import TERM_GRAVITY, TERM_VISCOSITY, accelerations_kernel, pressure_accelerations_kernel
 
+        self.viscosity_in_forces = viscosity_in_forces  # the force pass carries the viscosity (and the wall velocity it needs)
         self.external = external  # the previous step's f_ext, added to a_np (turbulence.external_force = "before_solve")
         n, dev = state.capacity, state.device
         self.cfg = scene.solver.pcisph
@@ -175,8 +176,10 @@ class PCISPHSolver:
         from ..forces import add_external_force
 
         s, b = self.state, self.boundary
+        if self.viscosity_in_forces:
+            b.update_velocity(self.launch, s.x, s.u, self.params)
         self.launch(self.forces_kernel, s.count,
-                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.terms_nonpressure, self.accel_np])
+                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.velocity, b.lists, self.params, self.terms_nonpressure, self.accel_np])
         if self.external is not None:
             self.launch(add_external_force, s.count, [self.accel_np, self.external])
         self.reducer.max_length(self.accel_np, s.count, s.max_accel)

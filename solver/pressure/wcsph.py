@@ -45,6 +45,7 @@ class WCSPHSolver:
     name = "wcsph"
 
     def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
+        self.viscosity_in_forces = viscosity_in_forces  # the force pass carries the viscosity (and the wall velocity it needs)
         self.external = external  # the previous step's f_ext, added to a_t (turbulence.external_force = "before_solve")
         from ..forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY, accelerations_kernel
         from ..model import expected_max_speed
@@ -87,8 +88,10 @@ class WCSPHSolver:
         from ..forces import add_external_force
 
         s, b = self.state, self.boundary
+        if self.viscosity_in_forces:
+            b.update_velocity(self.launch, s.x, s.u, self.params)
         self.launch(self.forces_kernel, s.count,
-                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.terms, s.accel])
+                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.velocity, b.lists, self.params, self.terms, s.accel])
         if self.external is not None:
             self.launch(add_external_force, s.count, [s.accel, self.external])
         self.reducer.max_length(s.accel, s.count, s.max_accel)

@@ -145,10 +145,12 @@ class TurbulenceMethod:
         s, b = self.state, self.boundary
         ssv = "small" in self.scales
         normal = self.scales.get("normal")
+        if self.hermite_viscosity:
+            b.update_velocity(self.launch, s.x, s.u, self.params)
         self.launch(
             self._walk_kernel,
             s.count,
-            [s.x, s.u, s.rho, self.fluid.lists, b.x, b.psi, b.lists, self.params,
+            [s.x, s.u, s.rho, self.fluid.lists, b.x, b.psi, b.velocity, b.lists, self.params,
              self.tau if ssv else None, self.u_prime if ssv else None, self.accel_ext,
              normal.computed if normal else None, self.scales["small"].computed if ssv else None],
         )

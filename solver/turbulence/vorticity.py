@@ -65,6 +65,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
         fluid: NeighborList,
         bx: wp.array(dtype=wp.vec3),
         bpsi: wp.array(dtype=float),
+        bvelocity: wp.array(dtype=wp.vec3),
         bnd: NeighborList,
         p: SphParams,
         tau: wp.array(dtype=wp.mat33),
@@ -76,6 +77,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
         i = wp.tid()
         xi = x[i]
         ui = vel[i]
+        rhoi = rho[i]
         eps = 0.01 * p.support * p.support
         visc = wp.vec3(0.0)
         grad_u = wp.mat33(0.0)
@@ -87,7 +89,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
         if wp.static(ssv):
             ti = tau[i]
             upi = u_prime[i]
-        fluid_viscosity = wp.static(viscosity) and p.viscosity_coeff > 0.0
+        fluid_viscosity = wp.static(viscosity) and p.viscosity > 0.0
         k = int(0)
         k_end = fluid.count[i]
         while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
@@ -97,7 +99,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
                 g = cubic_grad_w(d, p.support)
                 if wp.static(viscosity):
                     if fluid_viscosity:
-                        visc += viscosity_pair(ui, vel[j], rho[j], d, g, eps, p)
+                        visc += viscosity_pair(ui, vel[j], rhoi, rho[j], d, g, eps, p)
                 if wp.static(curl):
                     vol_j = p.mass / rho[j]
                     grad_u += gradient_pair(vel[j] - ui, vol_j, g)
@@ -108,14 +110,14 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
                     curl_up += curl_pair(upi, u_prime[j], vol, g)
             k += 1
         if wp.static(viscosity):
-            if p.boundary_viscosity_coeff > 0.0:
+            if p.boundary_viscosity > 0.0:
                 k = int(0)
                 k_end = bnd.count[i]
                 while k < k_end:
                     b = bnd.index[i, k]
                     d = pair_vector(xi, bx[b], p)
                     g = cubic_grad_w(d, p.support)
-                    visc += wall_viscosity_pair(ui, bpsi[b], d, g, eps, p)
+                    visc += wall_viscosity_pair(ui - bvelocity[b], rhoi, bpsi[b], d, g, eps, p)
                     k += 1
             accel_ext[i] = visc
         if wp.static(curl):
