@@ -24,7 +24,9 @@ import pytest
 
 from test_cli import QUICK, REPO, cli_env, pvd_entries
 
-FRAMES, EVERY, KILL_AFTER = 12, 3, 7
+# Shrunk from 12 frames, killed after frame 7 (checkpoint 6): the same kill between checkpoints and six resumed
+# frames, five frames fewer to run (the kill fixture: about 19 s -> 14 s).
+FRAMES, EVERY, KILL_AFTER = 9, 3, 5
 
 
 def _cli_popen(*args) -> subprocess.Popen:
@@ -115,7 +117,7 @@ def test_resumed_series_is_complete_and_readable(killed_and_resumed):
     for i in range(FRAMES + 1):
         assert np.isfinite(series.arrays(i)["points"]).all()  # every listed file reads
     rows = (run / "timings.csv").read_text().strip().splitlines()
-    assert [int(r.split(",")[0]) for r in rows[1:]] == list(range(1, FRAMES + 1)), "timings: frames 1..12 once each"
+    assert [int(r.split(",")[0]) for r in rows[1:]] == list(range(1, FRAMES + 1)), f"timings: frames 1..{FRAMES} once each"
     from turbsph.solver.checkpoint import read_checkpoint
 
     assert read_checkpoint(run).frame_index == FRAMES, "a checkpoint after the last frame"

@@ -7,6 +7,11 @@ Slow (a real ``pip install`` with its dependencies, from the package cache where
 marked ``slow``; it runs in CI and with ``python -m pytest`` (``-m "not slow"`` skips it).
 Broken on purpose: the validation data left out of the package data (failed: the installed
 package could not read dam_break_surge_front.csv).
+
+Made cheaper (same checks): the virtual environment is created ``--without-pip`` and this test's own
+pip installs into it (``pip --python ENV/bin/python install``: the same files land in the same fresh
+environment, without bootstrapping a second pip there first), with ``--no-compile`` (no byte-compiling of
+the ~1 GB of dependencies; Python compiles what it imports). About 15-25 s less of a ~100 s test.
 """
 
 from __future__ import annotations
@@ -36,12 +41,13 @@ def test_a_fresh_clone_installs_and_runs_from_anywhere(tmp_path):
     subprocess.run(["git", "clone", "--quiet", str(REPO), str(clone)], check=True, timeout=300)
     assert not (clone.parent.parent / "shared").exists() and not (clone.parent / "shared").exists()
     venv = tmp_path / "env"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=300)
     bin_dir = venv / "bin"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "TURBSPH_VALIDATION_DIR")}
     env["PATH"] = f"{bin_dir}{os.pathsep}{env.get('PATH', '')}"
     env["PYTHONNOUSERSITE"] = "1"
-    _run([bin_dir / "python", "-m", "pip", "install", "-q", str(clone)], cwd=tmp_path, env=env, timeout=1500)
+    _run([sys.executable, "-m", "pip", "--python", bin_dir / "python", "install", "-q", "--no-compile", str(clone)], cwd=tmp_path, env=env,
+         timeout=1500)
     work = tmp_path / "work"
     work.mkdir()
     where = _run([bin_dir / "python", "-c", "import turbsph.solver, turbsph.pipelines; print(turbsph.solver.__file__)"], cwd=work, env=env)

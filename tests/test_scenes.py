@@ -82,14 +82,24 @@ def _cli_run(tmp_path, scene, *overrides):
     return proc, out
 
 
-@pytest.mark.parametrize("scene, spacing", [("stream", 0.025), ("dam_break", 0.05), ("dam_break_sphere", 0.05)])
-def test_scene_runs_to_its_last_figure_frame_at_reduced_resolution(tmp_path, scene, spacing):
+@pytest.mark.parametrize("scene, spacing, max_dt", [("stream", 0.035, None), ("dam_break", 0.05, 4e-3), ("dam_break_sphere", 0.05, 4e-3)])
+def test_scene_runs_to_its_last_figure_frame_at_reduced_resolution(tmp_path, scene, spacing, max_dt):
+    """Each scene through the CLI to its last figure frame (every figure frame finite, with vorticity).
+
+    Shrunk, to keep the suite short (same frames, same checks):
+    - the stream runs at 3.5 cm (was 2.5 cm): about a third of the particles (its disk emitter is still
+      over 4 spacings across), the same 177 frames, emission and outflow; 85 s -> about 40 s;
+    - the dam breaks at 5 cm cap the step at 4 ms (``solver.max_dt``, 2 ms in the scenes, which are set for
+      2 cm; the cap scaled with the spacing would be 5 ms); CFL, the acceleration limit and the viscous limit
+      still shorten any step they need to: about a third fewer steps, 60 s -> about 40 s and 54 s -> about 35 s.
+    """
     import json
 
     from turbsph.vtk_io import read_series
 
     last = max(FIGURE_FRAMES[scene])
-    proc, out = _cli_run(tmp_path, scene, f"particles.spacing={spacing}", f"output.frames={last}")
+    overrides = [f"particles.spacing={spacing}", f"output.frames={last}"] + ([f"solver.max_dt={max_dt}"] if max_dt else [])
+    proc, out = _cli_run(tmp_path, scene, *overrides)
     assert proc.returncode == 0, proc.stderr[-2000:]
     series = read_series(out / f"{scene}.pvd")
     assert len(series) == last + 1
