@@ -168,7 +168,7 @@ class Boundary:
         self.shapes = obstacle_shapes(scene)
         self.points = sample_boundary(scene, self.shapes, model.spacing)  # float64 host copy
         self.x = self.psi = self.search = None
-        self.extrapolates_pressure = scene.boundary.pressure == "adami"
+        self.extrapolates_pressure = scene.boundary.wall_pressure(scene.solver.method) == "adami"
         self.extrapolates_velocity = needs_wall_velocity(scene)
         self.pressure = self.velocity = self.wall_search = None
 
@@ -189,7 +189,7 @@ class Boundary:
     @staticmethod
     def bytes_for_extrapolation(count: int, model, scene) -> int:
         """Device bytes of the wall -> fluid lists that ``boundary.pressure = "adami"`` and the extrapolated wall velocity need (0 otherwise)."""
-        return count * (4 + 4 * model.neighbor_capacity) if (scene.boundary.pressure == "adami" or needs_wall_velocity(scene)) else 0
+        return count * (4 + 4 * model.neighbor_capacity) if (scene.boundary.wall_pressure(scene.solver.method) == "adami" or needs_wall_velocity(scene)) else 0
 
     def allocate(self, device, params, *, fluid_capacity: int, periodic: bool, cells_per_radius: int, layout, domain) -> None:
         """Device arrays, the boundary grid and psi_b (Akinci et al. 2012); the lists are filled by :meth:`query`."""

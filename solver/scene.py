@@ -274,10 +274,17 @@ class BoundarySettings:
     """Akinci et al. (2012) boundary particles."""
 
     viscosity: float = field(default=0.0, metadata=_doc("wall friction as a kinematic viscosity [m^2/s], >= 0 (0: free slip; the fluid's viscosity: no slip)"))
-    pressure: Literal["akinci", "adami"] = field(
-        default="akinci",
-        metadata=_doc("wall pressure in the pressure force: akinci (the fluid particle's own p_i only, energy-consistent) or adami (p_b extrapolated from the wall particle's fluid neighbours with the hydrostatic term, Adami et al. 2012; WCSPH and PCISPH)"),
+    pressure: Literal["auto", "akinci", "adami"] = field(
+        default="auto",
+        metadata=_doc("wall pressure in the pressure force: akinci (the fluid particle's own p_i only, energy-consistent), adami (p_b extrapolated from the wall particle's fluid neighbours with the hydrostatic term, Adami et al. 2012; WCSPH and PCISPH), or auto: adami with PCISPH (with akinci a wall-side particle's own pressure cannot push it off the wall, and PCISPH's pressure at corners runs away at fine spacing), akinci with WCSPH and DFSPH (docs/method.md)"),
     )
+
+    def wall_pressure(self, method: str) -> str:
+        """The wall-pressure model this solver runs with ("auto" resolved)."""
+        if self.pressure != "auto":
+            return self.pressure
+        return "adami" if method == "pcisph" else "akinci"
+
     wall_velocity: Literal["extrapolated", "zero"] = field(
         default="extrapolated",
         metadata=_doc("wall particles' velocity in the wall friction: extrapolated (u_b = -(sum_f u_f W_bf) / sum_f W_bf over its fluid neighbours, so the velocity vanishes at the wall face: the no-slip condition of Adami et al. 2012) or zero (u_b = 0 at the wall particles, half a spacing and more behind the face: the fluid slips); acts only with viscosity > 0"),

@@ -16,7 +16,7 @@ import pytest
 
 from turbsph.pipelines.bench import stability as bs
 
-TINY = ("particles.spacing=0.03",)
+TINY = ("particles.spacing=0.03", 'boundary.pressure="akinci"')  # a configuration that is unstable at CFL 1: Akinci's wall term under PCISPH
 FRAMES = 5
 PCISPH = ('solver.method="pcisph"', "solver.max_dt=1.0", *bs.TURBULENCE_OFF, *TINY)
 
@@ -83,7 +83,7 @@ def test_benchmark_entry_point_writes_json_and_markdown(tmp_path):
     md.write_text(f"# Stability\n\nhand-written text\n\n{bs.RESULTS_BEGIN}\nold\n{bs.RESULTS_END}\n\nmore text\n")
     out = tmp_path / "stability.json"
     code = _main([
-        "--frames", "5", "--set", "particles.spacing=0.03", "--solvers", "pcisph", "--turbulence", "off", "--tol", "0.5", "--scan", "0.5",
+        "--frames", "5", "--set", "particles.spacing=0.03", "--set", 'boundary.pressure="akinci"', "--solvers", "pcisph", "--turbulence", "off", "--tol", "0.5", "--scan", "0.5",
         "--epsilons", "0,5", "--runaway", "0.5", "--json", str(out), "--markdown", str(md), "--machine", "test VM",
     ])
     assert code == 0

@@ -60,3 +60,33 @@ def test_dfsph_refuses_the_adami_wall_pressure():
 
     with pytest.raises(SimulationError, match="adami"):
         Simulation(load_scene(SCENES / "quick.toml", ["solver.method=dfsph", "boundary.pressure=adami"]), device=DEVICE)
+
+
+def test_the_default_wall_pressure_follows_the_solver():
+    """``boundary.pressure = "auto"`` (the default): Adami's wall pressure under PCISPH, Akinci's under WCSPH and DFSPH."""
+    for method, want in (("pcisph", True), ("wcsph", False), ("dfsph", False)):
+        sim = Simulation(load_scene(SCENES / "quick.toml", [f"solver.method={method}"]), device=DEVICE)
+        assert sim.boundary.extrapolates_pressure is want, method
+
+
+def test_pcisph_sloshing_step_at_fine_spacing_is_stable():
+    """PCISPH at d = 10 mm and the default CFL on the start of a sloshing wave (tests/data/slosh_step.toml), 0.12 s.
+
+    With Akinci's wall term a wall-side particle's own pressure cannot push it off the wall (its p_i terms cancel
+    against the wall's), so the corner particles compress and PCISPH's corner pressure runs away: seen failing with
+    ``boundary.pressure = "akinci"`` (non-finite positions at step 64, t = 0.029 s; the 1 m tank of the accurate-core
+    issue failed the same way). With the default (Adami's wall pressure under PCISPH) every frame is finite, every
+    particle stays in the tank and the largest speed stays that of the wave (0.27 m/s measured; bound 1 m/s).
+    """
+    from paths import REPO
+
+    scene = load_scene(REPO / "tests" / "data" / "slosh_step.toml")
+    sim = Simulation(scene, device=DEVICE)
+    for _ in range(scene.output.frames):
+        sim.advance_frame()
+        f = sim.frame()
+        x, speed = f.positions, f.point_data["speed"]
+        assert np.isfinite(x).all() and np.isfinite(speed).all()
+        assert (x[:, 0] > 0.0).all() and (x[:, 0] < 0.5).all() and (x[:, 1] > 0.0).all()
+        assert speed.max() < 1.0
+    assert sim.time == pytest.approx(0.12)
