@@ -4,7 +4,7 @@
 #   bash lab/gpu.sh MODE          from the repository root, Warp importable (installed by the caller)
 #
 # Modes (results under $OUT, default lab/out; at most 8 files each; a table is printed last):
-#   cuda-tests    the CUDA known-answer tests (TURBSPH_TEST_DEVICE=cuda): neighbours, reductions, graphs, turbulence
+#   cuda-tests    the CUDA known-answer tests (TURBSPH_TEST_DEVICE=cuda): neighbours, reductions, graphs, turbulence, walls
 #   speed         `turbsph bench speed` over SIZES (24k,250k,1M,4M), graph and host loop, per-pass profile
 #   table1        `turbsph bench frames` of the dam break and the stream, conventional and method (Table 1's definition),
 #                 at the paper's counts times SCALE (default 1), FRAMES whole frames (default 149) after one warm-up frame
@@ -62,7 +62,7 @@ BENCH="python -m turbsph.pipelines.cli bench"  # `turbsph bench`, from this tree
 case "$MODE" in
 cuda-tests)
   TURBSPH_TEST_DEVICE=$DEVICE timeout 300 python -m pytest -q -p no:cacheprovider tests/test_kernels_neighbors.py tests/test_reductions.py \
-    tests/test_graph.py tests/test_turbulence.py tests/test_reorder_snapshot.py tests/test_dfsph.py tests/test_vorticity_known_answers.py 2>&1 | tee "$OUT/cuda_tests.log" | tail -3; keep ;;
+    tests/test_graph.py tests/test_turbulence.py tests/test_reorder_snapshot.py tests/test_dfsph.py tests/test_vorticity_known_answers.py tests/test_wall_pressure.py 2>&1 | tee "$OUT/cuda_tests.log" | tail -3; keep ;;
 speed)
   timeout 540 $BENCH speed --device "$DEVICE" --sizes "${SIZES:-24k,250k,1M,4M}" --loops "${LOOPS:-graph,host}" --profile --min-seconds 1 \
     ${BENCH_ARGS:-} --json "$OUT/speed.json" --markdown "$OUT/speed.md"; keep ;;
