@@ -150,9 +150,19 @@ def sample_boundary(scene, shapes, spacing: float) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros((0, 3))
 
 
+def needs_wall_pressure(scene) -> bool:
+    """The wall term carries Adami's extrapolated p_b (``boundary.pressure``, "auto" resolved for the scene's solver)."""
+    return scene.boundary.wall_pressure(scene.solver.method) == "adami"
+
+
 def needs_wall_velocity(scene) -> bool:
     """The wall friction uses extrapolated wall velocities (a wall pass each time the viscosity is computed)."""
     return scene.boundary.viscosity > 0.0 and scene.boundary.wall_velocity == "extrapolated"
+
+
+def needs_wall_lists(scene) -> bool:
+    """Either extrapolation needs the wall -> fluid lists."""
+    return needs_wall_pressure(scene) or needs_wall_velocity(scene)
 
 
 class Boundary:
@@ -168,7 +178,7 @@ class Boundary:
         self.shapes = obstacle_shapes(scene)
         self.points = sample_boundary(scene, self.shapes, model.spacing)  # float64 host copy
         self.x = self.psi = self.search = None
-        self.extrapolates_pressure = scene.boundary.wall_pressure(scene.solver.method) == "adami"
+        self.extrapolates_pressure = needs_wall_pressure(scene)
         self.extrapolates_velocity = needs_wall_velocity(scene)
         self.pressure = self.velocity = self.wall_search = None
 
@@ -189,7 +199,7 @@ class Boundary:
     @staticmethod
     def bytes_for_extrapolation(count: int, model, scene) -> int:
         """Device bytes of the wall -> fluid lists that ``boundary.pressure = "adami"`` and the extrapolated wall velocity need (0 otherwise)."""
-        return count * (4 + 4 * model.neighbor_capacity) if (scene.boundary.wall_pressure(scene.solver.method) == "adami" or needs_wall_velocity(scene)) else 0
+        return count * (4 + 4 * model.neighbor_capacity) if needs_wall_lists(scene) else 0
 
     def allocate(self, device, params, *, fluid_capacity: int, periodic: bool, cells_per_radius: int, layout, domain) -> None:
         """Device arrays, the boundary grid and psi_b (Akinci et al. 2012); the lists are filled by :meth:`query`."""
@@ -236,7 +246,7 @@ class Boundary:
 
     def share_fluid_grid(self, fluid_search: NeighborSearch, params, *, periodic: bool) -> None:
         """With ``boundary.pressure = "adami"`` or the extrapolated wall velocity: the wall -> fluid lists, over the fluid's own cell grid."""
-        if not ((self.extrapolates_pressure or self.extrapolates_velocity) and self.present):
+        if not (needs_wall_lists(self.scene) and self.present):
             return
         self.wall_search = NeighborSearch(capacity=self.count, max_neighbors=self.model.neighbor_capacity, radius=self.model.support,
                                           periodic=periodic, device=self.x.device, grid=fluid_search.grid, layout=fluid_search.layout)
@@ -247,7 +257,6 @@ class Boundary:
         """p_b of every wall particle from its fluid neighbours (:func:`wall_pressure`); nothing with Akinci's term."""
         if self.extrapolates_pressure and self.wall_search is not None:
             launch(wall_pressure, self.count, [self.x, fluid_x, rho, pressure, self.wall_search.lists, params, 1 if clamp_negative else 0, self.pressure])
-
 
     def update_velocity(self, launch, fluid_x, fluid_u, params) -> None:
         """u_b of every wall particle from its fluid neighbours' velocities ``fluid_u`` (:func:`wall_velocity`); nothing unless extrapolated."""

@@ -279,12 +279,6 @@ class BoundarySettings:
         metadata=_doc("wall pressure in the pressure force: akinci (the fluid particle's own p_i only, energy-consistent), adami (p_b extrapolated from the wall particle's fluid neighbours with the hydrostatic term, Adami et al. 2012; WCSPH and PCISPH), or auto: adami with PCISPH (with akinci a wall-side particle's own pressure cannot push it off the wall, and PCISPH's pressure at corners runs away at fine spacing), akinci with WCSPH and DFSPH (docs/method.md)"),
     )
 
-    def wall_pressure(self, method: str) -> str:
-        """The wall-pressure model this solver runs with ("auto" resolved)."""
-        if self.pressure != "auto":
-            return self.pressure
-        return "adami" if method == "pcisph" else "akinci"
-
     wall_velocity: Literal["extrapolated", "zero"] = field(
         default="extrapolated",
         metadata=_doc("wall particles' velocity in the wall friction: extrapolated (u_b = -(sum_f u_f W_bf) / sum_f W_bf over its fluid neighbours, so the velocity vanishes at the wall face: the no-slip condition of Adami et al. 2012) or zero (u_b = 0 at the wall particles, half a spacing and more behind the face: the fluid slips); acts only with viscosity > 0"),
@@ -292,6 +286,12 @@ class BoundarySettings:
 
     def __post_init__(self):
         _check(self.viscosity >= 0, "viscosity", "must be >= 0")
+
+    def wall_pressure(self, method: str) -> str:
+        """The wall-pressure model this solver runs with ("auto" resolved)."""
+        if self.pressure != "auto":
+            return self.pressure
+        return "adami" if method == "pcisph" else "akinci"
 
 
 @dataclass(frozen=True)

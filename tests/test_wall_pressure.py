@@ -16,7 +16,7 @@ import warp as wp
 import pytest
 
 from devices import DEVICE
-from paths import SCENES
+from paths import REPO, SCENES
 from turbsph.solver.forces import pressure_accelerations_kernel
 from turbsph.solver.scene import load_scene
 from turbsph.solver.simulation import Simulation
@@ -78,8 +78,6 @@ def test_pcisph_sloshing_step_at_fine_spacing_is_stable():
     issue failed the same way). With the default (Adami's wall pressure under PCISPH) every frame is finite, every
     particle stays in the tank and the largest speed stays that of the wave (0.27 m/s measured; bound 1 m/s).
     """
-    from paths import REPO
-
     scene = load_scene(REPO / "tests" / "data" / "slosh_step.toml")
     sim = Simulation(scene, device=DEVICE)
     for _ in range(scene.output.frames):

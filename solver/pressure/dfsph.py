@@ -271,7 +271,7 @@ class DFSPHSolver:
     def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
         self.viscosity_in_forces = viscosity_in_forces  # the force pass carries the viscosity (and the wall velocity it needs)
         self.external = external  # the previous step's f_ext, added to a_np (turbulence.external_force = "before_solve")
-        if scene.boundary.wall_pressure(scene.solver.method) != "akinci":
+        if boundary.extrapolates_pressure:
             from ..health import SimulationError
 
             raise SimulationError('boundary.pressure = "adami" is not implemented for DFSPH yet; use "akinci" or solver.method = "pcisph" / "wcsph"')
