@@ -12,7 +12,7 @@ step: u_t ~ u_{t-1/2} + (dt_prev / 2) a_{t-1}.
 
 import warp as wp
 
-from .kernels import cubic_grad_w, cubic_w
+from .kernels import sph_grad_w, sph_w
 from .model import SphParams
 from .neighbors import NeighborList, pair_vector
 from .passes import range_safe
@@ -195,8 +195,8 @@ def particle_shift(
         j = fluid.index[i, k]
         if j != i:
             d = pair_vector(xi, x[j], p)
-            fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref
-            g += vol * (1.0 + 0.2 * fw * fw * fw * fw) * cubic_grad_w(d, p.support)
+            fw = sph_w(wp.length(d), p.support, p.kernel) / p.tensile_w_ref
+            g += vol * (1.0 + 0.2 * fw * fw * fw * fw) * sph_grad_w(d, p.support, p.kernel)
         k += 1
     s = -coeff * p.support * p.support * g
     cap = 0.1 * p.spacing

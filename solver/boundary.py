@@ -17,7 +17,7 @@ import warp as wp
 from . import geometry
 from .density import compute_boundary_psi
 from .health import SimulationError
-from .kernels import cubic_w
+from .kernels import sph_w
 from .model import WALL_LAYERS, SphParams
 from .neighbors import NeighborList, NeighborSearch, pair_vector
 from .passes import range_safe
@@ -47,7 +47,7 @@ def wall_pressure(
     while k < k_end:
         f = fluid_of_wall.index[b, k]
         d = pair_vector(xb, x[f], p)
-        w = cubic_w(wp.length(d), p.support)
+        w = sph_w(wp.length(d), p.support, p.kernel)
         weight += w
         ps += pressure[f] * w
         hydro += (rho[f] * w) * d
@@ -80,7 +80,7 @@ def wall_velocity(
     k_end = fluid_of_wall.count[b]
     while k < k_end:
         f = fluid_of_wall.index[b, k]
-        w = cubic_w(wp.length(pair_vector(xb, x[f], p)), p.support)
+        w = sph_w(wp.length(pair_vector(xb, x[f], p)), p.support, p.kernel)
         weight += w
         us += w * u[f]
         k += 1
@@ -152,7 +152,7 @@ def sample_boundary(scene, shapes, spacing: float) -> np.ndarray:
 
 def needs_wall_pressure(scene) -> bool:
     """The wall term carries Adami's extrapolated p_b (``boundary.pressure``, "auto" resolved for the scene's solver)."""
-    return scene.boundary.wall_pressure(scene.solver.method) == "adami"
+    return scene.boundary.wall_pressure(scene.solver) == "adami"
 
 
 def needs_wall_velocity(scene) -> bool:

@@ -1,8 +1,8 @@
-"""Density summation over fluid and boundary neighbours (Akinci et al. 2012, Eq. 4 there)."""
+"""Density: the summation over fluid and boundary neighbours (Akinci et al. 2012, Eq. 4 there) and the continuity equation with density diffusion."""
 
 import warp as wp
 
-from .kernels import cubic_w
+from .kernels import sph_grad_w, sph_w
 from .model import SphParams
 from .neighbors import NeighborList, pair_vector
 from .passes import range_safe
@@ -25,13 +25,13 @@ def density_at(
     k_end = fluid.count[i]
     while k < k_end:  # not range(): Warp's CPU code for a run-time range is slower (solver/cell_grid.py)
         j = fluid.index[i, k]
-        rho += p.mass * cubic_w(wp.length(pair_vector(xi, x[j], p)), p.support)
+        rho += p.mass * sph_w(wp.length(pair_vector(xi, x[j], p)), p.support, p.kernel)
         k += 1
     k = int(0)
     k_end = bnd.count[i]
     while k < k_end:
         b = bnd.index[i, k]
-        rho += bpsi[b] * cubic_w(wp.length(pair_vector(xi, bx[b], p)), p.support)
+        rho += bpsi[b] * sph_w(wp.length(pair_vector(xi, bx[b], p)), p.support, p.kernel)
         k += 1
     return rho
 
@@ -65,6 +65,73 @@ def compute_boundary_psi(
     k_end = bnd_self.count[b]
     while k < k_end:
         j = bnd_self.index[b, k]
-        s += cubic_w(wp.length(pair_vector(bx[b], bx[j], p)), p.support)
+        s += sph_w(wp.length(pair_vector(bx[b], bx[j], p)), p.support, p.kernel)
         k += 1
     bpsi[b] = p.boundary_psi_scale * p.rest_density / s
+
+
+@wp.struct
+class ContinuityParams:
+    """The continuity equation's density diffusion (delta-SPH, Fourtakas et al. 2019)."""
+
+    diffusion: float  # delta h c0 [m^2/s], h = H / 2; 0 = no diffusion
+    stiffness: float  # C_B = rho0 c0^2 / gamma of the Tait equation [Pa]
+    inverse_exponent: float  # 1 / gamma
+
+
+@range_safe
+@wp.kernel
+def continuity_density_rate(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    cp: ContinuityParams,
+    rate: wp.array(dtype=float),
+):
+    """d rho_i / dt = sum_j m v_ij . grad W_ij + sum_b psi_b v_i . grad W_ib  (walls at rest)
+    + 2 delta h c0 sum_j (rho_j - rho_i - rho_ji^H) (x_ji . grad W_ij) / (|x_ij|^2 + 0.01 H^2) m / rho_j,
+
+    rho_ji^H = rho0 ((1 + rho0 g . x_ji / C_B)^(1/gamma) - 1): the density step of the hydrostatic pressure between
+    the pair, which the diffusion leaves alone (Fourtakas et al. 2019; Molteni & Colagrossi 2009 without it). The first
+    two sums are the time derivative of the density summation at fixed psi_b; the diffusion runs over fluid pairs only.
+    """
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    rhoi = rho[i]
+    eps = 0.01 * p.support * p.support
+    rate_i = float(0.0)
+    diffusion = float(0.0)
+    k = int(0)
+    k_end = fluid.count[i]
+    while k < k_end:
+        j = fluid.index[i, k]
+        if j != i:
+            d = pair_vector(xi, x[j], p)
+            g = sph_grad_w(d, p.support, p.kernel)
+            rate_i += p.mass * wp.dot(vi - v[j], g)
+            if cp.diffusion > 0.0:
+                rhoj = rho[j]
+                hydro = p.rest_density * (wp.pow(wp.max(1.0 - p.rest_density * wp.dot(p.gravity, d) / cp.stiffness, 1.0e-3), cp.inverse_exponent) - 1.0)
+                diffusion += (rhoj - rhoi - hydro) * (-wp.dot(d, g)) / (wp.dot(d, d) + eps) * (p.mass / rhoj)
+        k += 1
+    k = int(0)
+    k_end = bnd.count[i]
+    while k < k_end:
+        b = bnd.index[i, k]
+        rate_i += bpsi[b] * wp.dot(vi, sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel))
+        k += 1
+    rate[i] = rate_i + 2.0 * cp.diffusion * diffusion
+
+
+@range_safe
+@wp.kernel
+def integrate_density(rate: wp.array(dtype=float), dt: wp.array(dtype=float), rho: wp.array(dtype=float)):
+    """rho_i^{t+dt} = rho_i^t + dt d rho_i/dt (the rate from x_t and the drift's velocity u_{t+1/2})."""
+    i = wp.tid()
+    rho[i] = rho[i] + dt[0] * rate[i]

@@ -22,7 +22,7 @@ import functools
 
 import warp as wp
 
-from .kernels import cubic_grad_w, cubic_w
+from .kernels import sph_grad_w, sph_w
 from .model import SphParams
 from .neighbors import NeighborList, pair_vector
 from .passes import range_safe
@@ -84,14 +84,14 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
             j = fluid.index[i, k]
             if j != i:
                 d = pair_vector(xi, x[j], p)
-                g = cubic_grad_w(d, p.support)
+                g = sph_grad_w(d, p.support, p.kernel)
                 if include_pressure != 0:
                     rhoj = rho[j]
                     pj_term = pressure[j] / (rhoj * rhoj)
                     a -= p.mass * (pi_term + pj_term) * g
                     rij = ri + p.tensile_coeff * wp.max(-pj_term, 0.0)
                     if rij > 0.0:
-                        fw = cubic_w(wp.length(d), p.support) / p.tensile_w_ref
+                        fw = sph_w(wp.length(d), p.support, p.kernel) / p.tensile_w_ref
                         a -= p.mass * rij * (fw * fw * fw * fw) * g
                 if include_viscosity != 0 and p.viscosity > 0.0:
                     a += viscosity_pair(ui, u[j], rhoi, rho[j], d, g, eps, p)
@@ -101,7 +101,7 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
         while k < k_end:
             b = bnd.index[i, k]
             d = pair_vector(xi, bx[b], p)
-            g = cubic_grad_w(d, p.support)
+            g = sph_grad_w(d, p.support, p.kernel)
             if include_pressure != 0:
                 wall_term = pi_term  # Akinci: the fluid particle's own p_i
                 if wp.static(wall_pressure):
@@ -144,7 +144,7 @@ def pressure_accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
             j = fluid.index[i, k]
             if j != i:
                 rhoj = rho[j]
-                a -= p.mass * (pi_term + pressure[j] / (rhoj * rhoj)) * cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+                a -= p.mass * (pi_term + pressure[j] / (rhoj * rhoj)) * sph_grad_w(pair_vector(xi, x[j], p), p.support, p.kernel)
             k += 1
         k = int(0)
         k_end = bnd.count[i]
@@ -153,7 +153,7 @@ def pressure_accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
             wall_term = pi_term  # Akinci: the fluid particle's own p_i
             if wp.static(wall_pressure):
                 wall_term = pi_term + bpressure[b] / (rhoi * rhoi)
-            a -= bpsi[b] * wall_term * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+            a -= bpsi[b] * wall_term * sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel)
             k += 1
         accel_p[i] = a
 

@@ -61,3 +61,24 @@ def lattice_estimate(scene) -> int:
     """Fluid particles the blocks hold before overlaps and obstacles are removed (for the memory pre-check)."""
     d = scene.particles.spacing
     return sum(int(np.prod([(h - l) / d for l, h in zip(b.lo, b.hi)])) for b in scene.fluid_blocks)
+
+
+def hydrostatic_density(x: np.ndarray, gravity, spacing: float, rest_density: float, stiffness: float, exponent: float) -> np.ndarray:
+    """rho_i = rho0 (1 + rho0 |g| depth_i / C_B)^(1/gamma): the Tait density of the hydrostatic pressure (float64).
+
+    depth_i is the height of the top of particle i's water column above it (the highest particle of the column of
+    cells ``spacing`` wide, across gravity, plus half a spacing). Without gravity every particle gets rho0.
+    """
+    g = float(np.linalg.norm(gravity))
+    if len(x) == 0 or g == 0.0:
+        return np.full(len(x), rest_density, dtype=np.float64)
+    up = -np.asarray(gravity, dtype=np.float64) / g
+    height = x @ up
+    across = x - np.outer(height, up)  # position in the plane normal to gravity
+    keys = np.floor(across / spacing + 0.5).astype(np.int64)
+    _, column = np.unique(keys, axis=0, return_inverse=True)
+    column = column.reshape(-1)
+    top = np.full(column.max() + 1, -np.inf)
+    np.maximum.at(top, column, height)
+    depth = top[column] + 0.5 * spacing - height
+    return rest_density * (1.0 + rest_density * g * depth / stiffness) ** (1.0 / exponent)

@@ -1,8 +1,10 @@
 """SPH kernel functions as pure ``@wp.func`` (support radius passed in, never global).
 
-The cubic spline of Monaghan (2005) with compact support H (written ``h`` in the
-paper, Eq. 3: "a smoothing range of h"), normalised in three dimensions. The
-paper's low-pass filter kernel S_ij(h_e) (Eq. 10) lives here too.
+The SPH kernel W with compact support H (written ``h`` in the paper, Eq. 3: "a smoothing range of
+h"), normalised in three dimensions, chosen per scene (``particles.kernel``, passed in as an int):
+the cubic spline of Monaghan (2005) (KERNEL_CUBIC_SPLINE) or the Wendland C2 function (Wendland 1995,
+Dehnen & Aly 2012; KERNEL_WENDLAND_C2). The instant kernels of the large scale keep the cubic spline.
+The paper's low-pass filter kernel S_ij(h_e) (Eq. 10) lives here too.
 """
 
 import math
@@ -11,6 +13,11 @@ import numpy as np
 import warp as wp
 
 CUBIC_NORM_3D = 8.0 / math.pi  # W(0) = CUBIC_NORM_3D / H^3
+WENDLAND_NORM_3D = 21.0 / (2.0 * math.pi)  # W(0) = WENDLAND_NORM_3D / H^3
+KERNEL_CUBIC_SPLINE = wp.constant(0)
+KERNEL_WENDLAND_C2 = wp.constant(1)
+#: particles.kernel -> the int the device kernels take
+KERNEL_IDS = {"cubic_spline": 0, "wendland_c2": 1}
 
 
 @wp.func
@@ -46,6 +53,46 @@ def cubic_grad_w(d: wp.vec3, H: float) -> wp.vec3:
 
 
 @wp.func
+def wendland_w(r: float, H: float) -> float:
+    """Wendland C2 W(r, H) = 21/(2 pi H^3) (1 - q)^4 (1 + 4 q), q = r / H < 1."""
+    q = r / H
+    w = float(0.0)
+    if q < 1.0:
+        t = 1.0 - q
+        w = 21.0 / (2.0 * 3.14159265358979 * H * H * H) * t * t * t * t * (1.0 + 4.0 * q)
+    return w
+
+
+@wp.func
+def wendland_grad_w(d: wp.vec3, H: float) -> wp.vec3:
+    """Gradient of the Wendland C2 W with respect to x_i for d = x_i - x_j: dW/dq = -20 (21/(2 pi H^3)) q (1 - q)^3."""
+    r = wp.length(d)
+    q = r / H
+    g = wp.vec3(0.0)
+    if r > 1.0e-9 * H and q < 1.0:
+        t = 1.0 - q
+        dwdq = -20.0 * 21.0 / (2.0 * 3.14159265358979 * H * H * H) * q * t * t * t
+        g = d * (dwdq / (r * H))
+    return g
+
+
+@wp.func
+def sph_w(r: float, H: float, kernel: int) -> float:
+    """The scene's SPH kernel W(r, H): cubic spline (kernel 0) or Wendland C2 (kernel 1)."""
+    if kernel == KERNEL_WENDLAND_C2:
+        return wendland_w(r, H)
+    return cubic_w(r, H)
+
+
+@wp.func
+def sph_grad_w(d: wp.vec3, H: float, kernel: int) -> wp.vec3:
+    """grad_i W of the scene's SPH kernel for d = x_i - x_j."""
+    if kernel == KERNEL_WENDLAND_C2:
+        return wendland_grad_w(d, H)
+    return cubic_grad_w(d, H)
+
+
+@wp.func
 def filter_s(r2: float, he2: float) -> float:
     """Low-pass filter weight S_ij(h_e) = (1 - (r/h_e)^2)^3 for r < h_e (Eq. 10), from r^2 and h_e^2 (no sqrt)."""
     s = float(0.0)
@@ -74,6 +121,35 @@ def cubic_grad_w_np(d: np.ndarray, H: float) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where(r > 1e-9 * H, dwdq / (r * H), 0.0)
     return d * scale[:, None]
+
+
+def wendland_w_np(r: np.ndarray, H: float) -> np.ndarray:
+    """Host twin of :func:`wendland_w`."""
+    q = np.asarray(r, dtype=np.float64) / H
+    t = np.clip(1.0 - q, 0.0, None)
+    return WENDLAND_NORM_3D / H**3 * t**4 * (1.0 + 4.0 * q)
+
+
+def wendland_grad_w_np(d: np.ndarray, H: float) -> np.ndarray:
+    """Host twin of :func:`wendland_grad_w` for d of shape (n, 3)."""
+    d = np.asarray(d, dtype=np.float64)
+    r = np.linalg.norm(d, axis=1)
+    q = r / H
+    t = np.clip(1.0 - q, 0.0, None)
+    dwdq = -20.0 * WENDLAND_NORM_3D / H**3 * q * t**3
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(r > 1e-9 * H, dwdq / (r * H), 0.0)
+    return d * scale[:, None]
+
+
+def sph_w_np(r: np.ndarray, H: float, kernel: str = "cubic_spline") -> np.ndarray:
+    """Host twin of :func:`sph_w`, the kernel by its scene name."""
+    return wendland_w_np(r, H) if kernel == "wendland_c2" else cubic_w_np(r, H)
+
+
+def sph_grad_w_np(d: np.ndarray, H: float, kernel: str = "cubic_spline") -> np.ndarray:
+    """Host twin of :func:`sph_grad_w`."""
+    return wendland_grad_w_np(d, H) if kernel == "wendland_c2" else cubic_grad_w_np(d, H)
 
 
 def lattice_offsets(spacing: float, H: float) -> np.ndarray:

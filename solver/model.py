@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .kernels import cubic_grad_w_np, cubic_w_np, lattice_offsets
+from .kernels import KERNEL_IDS, lattice_offsets, sph_grad_w_np, sph_w_np
 from .scene import Scene
 
 WALL_LAYERS = 2  # lattice layers sampled for the domain walls
@@ -47,6 +47,7 @@ class SphParams:
     boundary_psi_scale: float  # calibration of Akinci's psi for a single wall layer (see Model)
     tensile_coeff: float  # Monaghan (2000) artificial-pressure factor eps for negative pressures
     tensile_w_ref: float  # W(d), the kernel at one particle spacing [1/m^3]
+    kernel: int  # the SPH kernel (solver/kernels.py KERNEL_IDS: 0 cubic spline, 1 Wendland C2)
 
 
 @dataclass(frozen=True)
@@ -70,16 +71,18 @@ class Model:
     open_lo: tuple = (False, False, False)
     open_hi: tuple = (False, False, False)
     support_factor: float = 2.0  # H / d
+    kernel: str = "cubic_spline"  # particles.kernel
 
     @staticmethod
     def from_scene(scene: Scene) -> "Model":
         d = scene.particles.spacing
         H = scene.particles.support_radius
         rho0 = scene.fluid.rest_density
+        kernel = scene.particles.kernel
         offsets = lattice_offsets(d, H)
-        wsum = float(cubic_w_np(np.linalg.norm(offsets, axis=1), H).sum())
+        wsum = float(sph_w_np(np.linalg.norm(offsets, axis=1), H, kernel).sum())
         mass = rho0 / wsum  # an interior lattice particle has exactly rho0
-        grads = cubic_grad_w_np(offsets, H)
+        grads = sph_grad_w_np(offsets, H, kernel)
         sum_grad = grads.sum(axis=0)
         sum_grad_sq = float((grads * grads).sum())
         denom = 2.0 * (mass / rho0) ** 2 * (float(sum_grad @ sum_grad) + sum_grad_sq)
@@ -90,7 +93,7 @@ class Model:
             mass=mass,
             lattice_density=wsum,
             pcisph_delta_dt2=1.0 / denom,
-            boundary_psi_scale=wall_psi_scale(d, H, WALL_LAYERS),
+            boundary_psi_scale=wall_psi_scale(d, H, WALL_LAYERS, kernel),
             tensile_coeff=scene.solver.wcsph.tensile_correction if scene.solver.method == "wcsph" else 0.0,
             viscosity=scene.fluid.viscosity,
             boundary_viscosity=scene.boundary.viscosity,
@@ -101,6 +104,7 @@ class Model:
             open_lo=scene.domain.open_mask()[0],
             open_hi=scene.domain.open_mask()[1],
             support_factor=scene.particles.support_factor,
+            kernel=kernel,
         )
 
     def params(self) -> SphParams:
@@ -121,7 +125,8 @@ class Model:
         p.open_hi = wp.vec3(*(1.0 if f else 0.0 for f in self.open_hi))
         p.boundary_psi_scale = self.boundary_psi_scale
         p.tensile_coeff = self.tensile_coeff
-        p.tensile_w_ref = float(cubic_w_np(np.array([self.spacing]), self.support)[0])
+        p.tensile_w_ref = float(sph_w_np(np.array([self.spacing]), self.support, self.kernel)[0])
+        p.kernel = KERNEL_IDS[self.kernel]
         return p
 
     @property
@@ -159,7 +164,7 @@ def expected_max_speed(scene: Scene) -> float:
     return max(math.sqrt(2.0 * g * height + speed * speed), 1e-3)
 
 
-def wall_psi_scale(spacing: float, support: float, layers: int = 2) -> float:
+def wall_psi_scale(spacing: float, support: float, layers: int = 2, kernel: str = "cubic_spline") -> float:
     """Scale for Akinci's boundary volumes so that a fluid lattice at rest next to a flat wall has rho0.
 
     Akinci et al. (2012) set psi_b = rho0 / sum_k W_bk over the wall's own
@@ -176,7 +181,7 @@ def wall_psi_scale(spacing: float, support: float, layers: int = 2) -> float:
     r2 = (plane_xy**2).sum(axis=1)
 
     def plane(z: float) -> float:
-        return float(cubic_w_np(np.sqrt(r2 + z * z), support).sum())
+        return float(sph_w_np(np.sqrt(r2 + z * z), support, kernel).sum())
 
     full = sum(plane(k * spacing) for k in range(-n, n + 1))
     missing = sum(plane(k * spacing) for k in range(1, n + 1)) / full

@@ -95,6 +95,10 @@ class Particles:
     support_factor: float = field(
         default=2.0, metadata=_doc("kernel support radius H = support_factor * spacing; 1.5..3")
     )
+    kernel: Literal["cubic_spline", "wendland_c2"] = field(
+        default="cubic_spline",
+        metadata=_doc("the SPH kernel W of every fluid pass (density, pressure, viscosity, walls, the normal and small scales' walks): cubic_spline (Monaghan 2005) or wendland_c2 (Wendland 1995): a lattice under pressure stays put with wendland_c2, it rearranges with the cubic spline (docs/method.md)"),
+    )
 
     def __post_init__(self):
         _check(_finite(self.spacing) and self.spacing > 0, "spacing", f"must be a positive length in metres, got {self.spacing}")
@@ -187,13 +191,32 @@ class WCSPHSettings:
     tensile_correction: float = field(
         default=0.2, metadata=_doc("Monaghan (2000) artificial pressure eps where p < 0 (acts only without clamping); 0..0.5")
     )
+    density: Literal["continuity", "summation"] = field(
+        default="continuity",
+        metadata=_doc("continuity: the density carried by the continuity equation from a hydrostatic start (Tait), with density diffusion; summation: rho = sum m W, recomputed every step (deficient at free surfaces, no diffusion)"),
+    )
+    density_diffusion: Optional[float] = field(
+        default=None,
+        metadata=_doc("delta of the delta-SPH density diffusion with the hydrostatic correction of Fourtakas et al. (2019), delta h c0 sum 2 (rho_ji - rho_ji^H) ...; default 0.1 with density = continuity; 0 = off; 0..1; only with density = continuity"),
+    )
 
     def __post_init__(self):
+        if self.density_diffusion is not None:
+            _check(0.0 <= self.density_diffusion <= 1.0, "density_diffusion", f"must be in [0, 1], got {self.density_diffusion}")
+            _check(self.density == "continuity" or self.density_diffusion == 0.0, "density_diffusion",
+                   "acts on the continuity equation: set density = \"continuity\" or leave density_diffusion out")
         if self.speed_of_sound is not None:
             _check(self.speed_of_sound > 0, "speed_of_sound", f"must be positive, got {self.speed_of_sound}")
         _check(1.0 <= self.exponent <= 7.0, "exponent", f"must be in [1, 7], got {self.exponent}")
         _check(self.background_pressure >= 0, "background_pressure", "must be >= 0")
         _check(0.0 <= self.tensile_correction <= 0.5, "tensile_correction", f"must be in [0, 0.5], got {self.tensile_correction}")
+
+    @property
+    def diffusion(self) -> float:
+        """The density-diffusion delta in effect (0 with summation density)."""
+        if self.density != "continuity":
+            return 0.0
+        return 0.1 if self.density_diffusion is None else self.density_diffusion
 
 
 @dataclass(frozen=True)
@@ -276,7 +299,7 @@ class BoundarySettings:
     viscosity: float = field(default=0.0, metadata=_doc("wall friction as a kinematic viscosity [m^2/s], >= 0 (0: free slip; the fluid's viscosity: no slip)"))
     pressure: Literal["auto", "akinci", "adami"] = field(
         default="auto",
-        metadata=_doc("wall pressure in the pressure force: akinci (the fluid particle's own p_i only, energy-consistent), adami (p_b extrapolated from the wall particle's fluid neighbours with the hydrostatic term, Adami et al. 2012; WCSPH and PCISPH), or auto: adami with PCISPH (with akinci a wall-side particle's own pressure cannot push it off the wall, and PCISPH's pressure at corners runs away at fine spacing), akinci with WCSPH and DFSPH (docs/method.md)"),
+        metadata=_doc("wall pressure in the pressure force: akinci (the fluid particle's own p_i only, energy-consistent), adami (p_b extrapolated from the wall particle's fluid neighbours with the hydrostatic term, Adami et al. 2012; WCSPH and PCISPH), or auto: adami with PCISPH (with akinci a wall-side particle's own pressure cannot push it off the wall, and PCISPH's pressure at corners runs away at fine spacing) and with WCSPH on the continuity density (akinci lets particles through the floor of a still tank), akinci with DFSPH and with WCSPH on the density summation (docs/method.md)"),
     )
 
     wall_velocity: Literal["extrapolated", "zero"] = field(
@@ -287,11 +310,14 @@ class BoundarySettings:
     def __post_init__(self):
         _check(self.viscosity >= 0, "viscosity", "must be >= 0")
 
-    def wall_pressure(self, method: str) -> str:
-        """The wall-pressure model this solver runs with ("auto" resolved)."""
+    def wall_pressure(self, solver: "SolverSettings") -> str:
+        """The wall-pressure model this solver runs with ("auto" resolved: adami under PCISPH and under WCSPH on the
+        continuity density, akinci under DFSPH and WCSPH on the density summation)."""
         if self.pressure != "auto":
             return self.pressure
-        return "adami" if method == "pcisph" else "akinci"
+        if solver.method == "pcisph" or (solver.method == "wcsph" and solver.wcsph.density == "continuity"):
+            return "adami"
+        return "akinci"
 
 
 @dataclass(frozen=True)

@@ -153,8 +153,8 @@ class Simulation:
         # density and pressure of the initial state, so frame 0 carries real fields
         self._neighbors()
         self._density()
+        self.initial_compression = self._report_initial_compression()  # of the summed density, whichever the solver carries
         self.pressure.initial_pressure()
-        self.initial_compression = self._report_initial_compression()
 
     def _step_control(self) -> StepControl:
         solver = self.scene.solver
@@ -216,7 +216,9 @@ class Simulation:
         acquires a temporary buffer that a captured graph cannot own), so the captured step only queries.
         """
         neighbors = self._query_neighbors if device_loops else self._neighbors
-        passes = [("time step", self._time_step), ("neighbors", neighbors), ("density", self._density)]
+        passes = [("time step", self._time_step), ("neighbors", neighbors)]
+        if self.pressure.sums_density:  # else the continuity equation carries it (WCSPH, before the drift)
+            passes.append(("density", self._density))
         passes += self.pressure.density_passes(device_loops)  # DFSPH: its factor and divergence-free solve
         passes += [("velocity at t", self._extrapolate)]
         passes += self.pressure.passes(device_loops)
@@ -224,6 +226,7 @@ class Simulation:
         passes += self.turbulence.passes()
         if self.scene.emitters:
             passes.append(("emitter nozzles", lambda: self.sources.enforce_nozzles(2.0 * self.model.support)))
+        passes += self.pressure.before_drift_passes(device_loops)
         passes += [("drift", self._drift)]
         if self.shift is not None:
             passes.append(("particle shifting", self._shift))

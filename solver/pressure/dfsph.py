@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from ..kernels import cubic_grad_w
+from ..kernels import sph_grad_w
 from ..model import SphParams
 from ..neighbors import NeighborList, pair_vector
 from ..passes import range_safe
@@ -60,7 +60,7 @@ def dfsph_factor(
     while k < k_end:
         j = fluid.index[i, k]
         if j != i:
-            g = vol * cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+            g = vol * sph_grad_w(pair_vector(xi, x[j], p), p.support, p.kernel)
             grad_sum += g
             sq_sum += wp.dot(g, g)
         k += 1
@@ -68,7 +68,7 @@ def dfsph_factor(
     k_end = bnd.count[i]
     while k < k_end:
         b = bnd.index[i, k]
-        grad_sum += (bpsi[b] / p.rest_density) * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+        grad_sum += (bpsi[b] / p.rest_density) * sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel)
         k += 1
     s = sq_sum + wp.dot(grad_sum, grad_sum)
     f = float(0.0)
@@ -88,13 +88,13 @@ def density_rate(i: int, xi: wp.vec3, vi: wp.vec3, x: wp.array(dtype=wp.vec3), v
     while k < k_end:
         j = fluid.index[i, k]
         if j != i:
-            d += vol * wp.dot(vi - v[j], cubic_grad_w(pair_vector(xi, x[j], p), p.support))
+            d += vol * wp.dot(vi - v[j], sph_grad_w(pair_vector(xi, x[j], p), p.support, p.kernel))
         k += 1
     k = int(0)
     k_end = bnd.count[i]
     while k < k_end:
         b = bnd.index[i, k]
-        d += (bpsi[b] / p.rest_density) * wp.dot(vi, cubic_grad_w(pair_vector(xi, bx[b], p), p.support))
+        d += (bpsi[b] / p.rest_density) * wp.dot(vi, sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel))
         k += 1
     return d
 
@@ -183,13 +183,13 @@ def kappa_acceleration(
     while k < k_end:
         j = fluid.index[i, k]
         if j != i:
-            a -= (vol * (ki + kappa[j])) * cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+            a -= (vol * (ki + kappa[j])) * sph_grad_w(pair_vector(xi, x[j], p), p.support, p.kernel)
         k += 1
     k = int(0)
     k_end = bnd.count[i]
     while k < k_end:
         b = bnd.index[i, k]
-        a -= (bpsi[b] / p.rest_density * ki) * cubic_grad_w(pair_vector(xi, bx[b], p), p.support)
+        a -= (bpsi[b] / p.rest_density * ki) * sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel)
         k += 1
     accel[i] = a
 
@@ -266,6 +266,7 @@ class DFSPHSolver:
     the non-pressure forces. Owns its scratch; iterates on the host, or in device loops on the graph path."""
 
     name = "dfsph"
+    sums_density = True  # the step's density pass sums rho every step
     sound_speed = 0.0
 
     def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
@@ -301,6 +302,10 @@ class DFSPHSolver:
     def carried_arrays(self) -> dict:
         """The warm starts (kappa dt^2, kappa^v dt): carried between steps, permuted with the particles, checkpointed."""
         return {"stored_density": self.stored_density, "stored_divergence": self.stored_divergence}
+
+    def before_drift_passes(self, device_loops: bool = False) -> list:
+        """Nothing between the kick and the drift (the density is summed every step)."""
+        return []
 
     def density_passes(self, device_loops: bool = False) -> list:
         """The factor and, where the scene asks, the divergence-free solve (after the step's densities)."""

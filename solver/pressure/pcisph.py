@@ -122,6 +122,7 @@ class PCISPHSolver:
     """
 
     name = "pcisph"
+    sums_density = True  # the step's density pass sums rho every step
     sound_speed = 0.0
 
     def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
@@ -152,6 +153,10 @@ class PCISPHSolver:
     def carried_arrays(self) -> dict:
         """Per-particle state this solver carries between steps: none (it starts every solve from zero)."""
         return {}
+
+    def before_drift_passes(self, device_loops: bool = False) -> list:
+        """Nothing between the kick and the drift (the density is summed every step)."""
+        return []
 
     def density_passes(self, device_loops: bool = False) -> list:
         """Nothing between the densities and u_t."""

@@ -1,5 +1,7 @@
-"""WCSPH: the Tait equation of state (Becker & Teschner 2007, Eq. 6 there)."""
+"""WCSPH: the Tait equation of state (Becker & Teschner 2007, Eq. 6 there), on the continuity density with delta-SPH
+diffusion (default; Fourtakas et al. 2019) or on the density summation."""
 
+import numpy as np
 import warp as wp
 
 from ..passes import range_safe
@@ -38,8 +40,9 @@ def tait_params(*, rest_density: float, speed_of_sound: float, exponent: float, 
 class WCSPHSolver:
     """Weakly compressible SPH: the Tait equation, then one force pass (pressure + viscosity + gravity).
 
-    A pass provider: :meth:`passes` returns the step's pressure and force passes. It owns no
-    per-particle scratch (the pressure lives in the state).
+    A pass provider: :meth:`passes` returns the step's pressure and force passes; with
+    ``solver.wcsph.density = "continuity"`` the density is carried (:attr:`sums_density` is False) and
+    :meth:`before_drift_passes` integrates it, with the density rate as its one per-particle scratch.
     """
 
     name = "wcsph"
@@ -58,10 +61,23 @@ class WCSPHSolver:
         self.reducer, self.launch, self.stats = reducer, launch, stats
         self.terms = int(TERM_PRESSURE) | (int(TERM_VISCOSITY) if viscosity_in_forces else 0) | int(TERM_GRAVITY)
         self.forces_kernel = accelerations_kernel(boundary.extrapolates_pressure)
+        self.sums_density = ws.density == "summation"  # else the continuity equation carries it
+        self.continuity = None
+        self.density_rate = None
+        if not self.sums_density:
+            from ..density import ContinuityParams
+
+            self.continuity = cp = ContinuityParams()
+            cp.diffusion = ws.diffusion * 0.5 * model.support * self.sound_speed  # delta h c0, h = H / 2
+            cp.stiffness = self.tait.stiffness
+            cp.inverse_exponent = 1.0 / ws.exponent
+            self.density_rate = wp.zeros(state.capacity, dtype=float, device=state.device)
+        self.gravity = scene.gravity
+        self.spacing = model.spacing
 
     @staticmethod
     def bytes_per_particle(scene) -> int:
-        return 0
+        return 4 if scene.solver.wcsph.density == "continuity" else 0  # the density rate
 
     def carried_arrays(self) -> dict:
         """Per-particle state this solver carries between steps: none (it starts every solve from zero)."""
@@ -75,9 +91,31 @@ class WCSPHSolver:
         """Tait pressure, then a_t (its max |a| feeds the next step's dt)."""
         return [("pressure (Tait)", self.equation_of_state), ("forces", self.forces)]
 
+    def before_drift_passes(self, device_loops: bool = False) -> list:
+        """The continuity equation's density update, from x_t and the drift's u_{t+1/2} (nothing with summation)."""
+        return [] if self.sums_density else [("density (continuity)", self.integrate_density)]
+
     def initial_pressure(self) -> None:
-        """The pressure of the initial densities (frame 0 carries real fields)."""
+        """The pressure of the initial densities (frame 0 carries real fields); with the continuity density the
+        start is hydrostatic: rho from the Tait equation of rho0 |g| depth (solver/initial_state.py)."""
+        if not self.sums_density:
+            from ..initial_state import hydrostatic_density
+
+            s, n = self.state, self.state.count
+            rho = hydrostatic_density(s.x.numpy()[:n].astype(np.float64), self.gravity, self.spacing, self.tait.rest_density,
+                                      self.tait.stiffness, self.tait.exponent)
+            full = np.full(s.capacity, self.tait.rest_density, dtype=np.float32)
+            full[:n] = rho
+            s.rho.assign(full)
         self.equation_of_state()
+
+    def integrate_density(self) -> None:
+        from ..density import continuity_density_rate, integrate_density
+
+        s, b = self.state, self.boundary
+        self.launch(continuity_density_rate, s.count,
+                    [s.x, s.v_half, s.rho, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.continuity, self.density_rate])
+        self.launch(integrate_density, s.count, [self.density_rate, s.dt, s.rho])
 
     def equation_of_state(self) -> None:
         s = self.state

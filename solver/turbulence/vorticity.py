@@ -21,7 +21,7 @@ import functools
 import warp as wp
 
 from ..forces import viscosity_pair, wall_viscosity_pair
-from ..kernels import cubic_grad_w
+from ..kernels import sph_grad_w
 from ..model import SphParams
 from ..neighbors import NeighborList, pair_vector
 from ..passes import range_safe
@@ -96,7 +96,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
             j = fluid.index[i, k]
             if j != i:
                 d = pair_vector(xi, x[j], p)
-                g = cubic_grad_w(d, p.support)
+                g = sph_grad_w(d, p.support, p.kernel)
                 if wp.static(viscosity):
                     if fluid_viscosity:
                         visc += viscosity_pair(ui, vel[j], rhoi, rho[j], d, g, eps, p)
@@ -116,7 +116,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
                 while k < k_end:
                     b = bnd.index[i, k]
                     d = pair_vector(xi, bx[b], p)
-                    g = cubic_grad_w(d, p.support)
+                    g = sph_grad_w(d, p.support, p.kernel)
                     visc += wall_viscosity_pair(ui - bvelocity[b], rhoi, bpsi[b], d, g, eps, p)
                     k += 1
             accel_ext[i] = visc
@@ -165,7 +165,7 @@ def evolve_walk(large: bool, normal: bool, small: bool, diffuse: bool) -> wp.Ker
                 j = fluid.index[i, k]
                 if j != i:
                     d = pair_vector(xi, x[j], p)
-                    c = laplacian_weight(d, cubic_grad_w(d, p.support), rho[j], p)
+                    c = laplacian_weight(d, sph_grad_w(d, p.support, p.kernel), rho[j], p)
                     if wp.static(large):
                         lap_l += c * (wl - large_scale.carried[j])
                     if wp.static(normal):
@@ -230,7 +230,7 @@ def confine_walk(large: bool, normal: bool, small: bool) -> wp.Kernel:
             while k < k_end:
                 j = fluid.index[i, k]
                 if j != i:
-                    g = cubic_grad_w(pair_vector(xi, x[j], p), p.support)
+                    g = sph_grad_w(pair_vector(xi, x[j], p), p.support, p.kernel)
                     if wp.static(normal):
                         eta_n += eta_pair(p.mass / rho[j], wp.length(normal_scale.carried_next[j]), mn, g)
                     if wp.static(small):
