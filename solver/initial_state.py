@@ -75,7 +75,7 @@ def hydrostatic_density(x: np.ndarray, gravity, spacing: float, rest_density: fl
     up = -np.asarray(gravity, dtype=np.float64) / g
     height = x @ up
     across = x - np.outer(height, up)  # position in the plane normal to gravity
-    keys = np.floor(across / spacing + 0.5).astype(np.int64)
+    keys = np.round((across - across.min(axis=0)) / spacing).astype(np.int64)  # lattice columns: whole spacings apart
     _, column = np.unique(keys, axis=0, return_inverse=True)
     column = column.reshape(-1)
     top = np.full(column.max() + 1, -np.inf)
