@@ -131,7 +131,12 @@ def continuity_density_rate(
 
 @range_safe
 @wp.kernel
-def integrate_density(rate: wp.array(dtype=float), dt: wp.array(dtype=float), rho: wp.array(dtype=float)):
-    """rho_i^{t+dt} = rho_i^t + dt d rho_i/dt (the rate from x_t and the drift's velocity u_{t+1/2})."""
+def integrate_density(rate: wp.array(dtype=float), dt: wp.array(dtype=float), floor: float, rho: wp.array(dtype=float)):
+    """rho_i^{t+dt} = max(rho_i^t + dt d rho_i/dt, floor) (the rate from x_t and the drift's velocity u_{t+1/2}).
+
+    floor = rho0 where the pressure is clamped at 0 (free surfaces): a density below rho0 would carry no pressure,
+    only a deficit that a splash particle would have to make up before a wall or the water pushed back on it (without
+    the floor, a dam break at d = 4 cm lost a particle through a wall at t = 0.68 s with densities down to 349 kg/m^3).
+    """
     i = wp.tid()
-    rho[i] = rho[i] + dt[0] * rate[i]
+    rho[i] = wp.max(rho[i] + dt[0] * rate[i], floor)

@@ -22,22 +22,24 @@ from turbsph.solver.turbulence.instant_kernels import InstantKernels
 CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
 METHOD = ["turbulence.hermite=true", "turbulence.large.k=1", "turbulence.normal.k=1", "turbulence.small.k=0.05"]
 BASE = ["time step", "neighbors", "density", "velocity at t"]
+CONTINUITY = ["time step", "neighbors", "velocity at t"]  # WCSPH's default: no summation pass, the density integrated before the drift
 
 
 @pytest.mark.parametrize(
     "overrides, expected",
     [
         (["solver.method=pcisph", *CONVENTIONAL], BASE + ["non-pressure forces", "pressure (PCISPH)", "kick", "drift"]),
-        (["solver.method=wcsph", *CONVENTIONAL], BASE + ["pressure (Tait)", "forces", "kick", "drift"]),
+        (["solver.method=wcsph", *CONVENTIONAL], CONTINUITY + ["pressure (Tait)", "forces", "kick", "density (continuity)", "drift"]),
+        (["solver.method=wcsph", "solver.wcsph.density=summation", *CONVENTIONAL], BASE + ["pressure (Tait)", "forces", "kick", "drift"]),
         (["solver.method=pcisph", *METHOD], BASE + ["non-pressure forces", "pressure (PCISPH)", "kick", "velocity at t (Hermite)",
                                                     "vorticity large (instant kernels)", "vorticity small: 2H filter (SSV)",
                                                     "neighbour walk: viscosity at t, SPH curl, div tau", "vorticity evolution (Eq. 12)",
                                                     "vorticity confinement (Eq. 6)", "external force", "drift"]),
         (["solver.method=wcsph", "turbulence.hermite=false", "turbulence.large.k=0", "turbulence.small.k=0", "turbulence.normal.k=1"],
-         BASE + ["pressure (Tait)", "forces", "kick", "velocity at t (linear)", "neighbour walk: viscosity at t, SPH curl, div tau",
-                 "vorticity evolution (Eq. 12)", "vorticity confinement (Eq. 6)", "external force", "drift"]),
+         CONTINUITY + ["pressure (Tait)", "forces", "kick", "velocity at t (linear)", "neighbour walk: viscosity at t, SPH curl, div tau",
+                       "vorticity evolution (Eq. 12)", "vorticity confinement (Eq. 6)", "external force", "density (continuity)", "drift"]),
     ],
-    ids=["pcisph", "wcsph", "pcisph+method", "wcsph+normal"],
+    ids=["pcisph", "wcsph", "wcsph-summation", "pcisph+method", "wcsph+normal"],
 )
 def test_the_step_is_the_papers_figure_1_with_only_the_terms_the_scene_uses(overrides, expected):
     """Broken on purpose: the method's passes appended even when inactive (the conventional cases failed)."""

@@ -128,3 +128,19 @@ def test_still_tank_stays_still_and_hydrostatic():
     error = bulk_pressure_error(f.positions, f.point_data["pressure"], sim.model.spacing, sim.model.rest_density)
     assert 0.0 <= speed < 8e-3, speed
     assert 0.0 <= error < 0.04, error
+
+
+def test_density_floor_where_pressure_is_clamped():
+    """With clamped pressure the carried density never falls below rho0 (a splash particle carries no deficit into an
+    impact); without clamping (periodic flows) it may. Without the floor a WCSPH dam break at d = 4 cm lost a particle
+    through a wall at t = 0.68 s with densities down to 349 kg/m^3; with it, it ran its 3 s (``turbsph run
+    sample_scenes/dam_break.toml --conventional --set solver.method=wcsph --set particles.spacing=0.04``).
+    Broken on purpose: the floor dropped from ``integrate_density`` (this test failed)."""
+    from turbsph.solver.density import integrate_density
+
+    rate = wp.array(np.array([-1.0e5, 1.0e5], dtype=np.float32), dtype=float, device=DEVICE)
+    dt = wp.array(np.array([1.0e-3], dtype=np.float32), dtype=float, device=DEVICE)
+    for floor, expected in ((1000.0, [1000.0, 1100.0]), (0.0, [900.0, 1100.0])):
+        rho = wp.array(np.array([1000.0, 1000.0], dtype=np.float32), dtype=float, device=DEVICE)
+        wp.launch(integrate_density, dim=2, inputs=[rate, dt, floor, rho], device=DEVICE)
+        np.testing.assert_allclose(rho.numpy(), expected, rtol=1e-6)

@@ -23,18 +23,18 @@ def test_hydrostatic_pressure(method):
 
 
 def test_taylor_green_decay():
-    """2D vortex, Re 100, d = L/40, WCSPH with shifting, t = 0.5 against the analytic decay.
+    """2D vortex, Re 100, d = L/40, WCSPH (continuity density, delta-SPH) with shifting, t = 0.5 against the analytic decay.
 
-    Measured 2026-12-17 (CPU): energy error at t = 0.5 3.0 %, fitted decay-rate error 11.4 %, L1 velocity error 32 %
-    (the velocity noise of compressive modes, which Morris's viscosity leaves undamped). Seen failing on purpose:
-    Monaghan's 2(d+2) nu (u_ij . x_ij) viscosity (its extra bulk term dissipates: energy error 12.1 %); particle
-    shifting off (the vortex breaks up: energy error 99 %).
+    Measured 2026-12-17 (CPU, docs/benchmarks/cpu/kernel_density_check.json): energy error at t = 0.5 2.4 %, fitted
+    decay-rate error 0.48 %, L1 velocity error 2.3 %. Seen failing on purpose: ``solver.wcsph.density=summation``
+    (no density diffusion: decay-rate error 11.4 %, L1 32 %, the compressive noise left undamped); Monaghan's 2(d+2)
+    nu (u_ij . x_ij) viscosity (energy error 12.1 %, on the summation); particle shifting off (energy error 99 %).
     """
     r = vc.run_taylor_green(["particles.spacing=0.025", "domain.hi=[1.0,1.0,0.125]", "fluid_blocks.0.hi=[1.0,1.0,0.125]", "output.frame_rate=10"])
     print(r)
-    assert 0.02 < r["decay_rate_error"] < 0.20
-    assert r["ke_error_end"] < 0.06
-    assert 0.05 < r["l1_end"] < 0.40
+    assert 0.0005 < r["decay_rate_error"] < 0.03
+    assert 0.002 < r["ke_error_end"] < 0.05
+    assert 0.005 < r["l1_end"] < 0.08
 
 
 def test_dam_break_surge_front():

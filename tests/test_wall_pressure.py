@@ -63,9 +63,11 @@ def test_dfsph_refuses_the_adami_wall_pressure():
 
 
 def test_the_default_wall_pressure_follows_the_solver():
-    """``boundary.pressure = "auto"`` (the default): Adami's wall pressure under PCISPH, Akinci's under WCSPH and DFSPH."""
-    for method, want in (("pcisph", True), ("wcsph", False), ("dfsph", False)):
-        sim = Simulation(load_scene(SCENES / "quick.toml", [f"solver.method={method}"]), device=DEVICE)
+    """``boundary.pressure = "auto"`` (the default): Adami's wall pressure under PCISPH and WCSPH on the continuity
+    density (its default), Akinci's under DFSPH and WCSPH on the density summation."""
+    for method, want in (("pcisph", True), ("wcsph", True), ("wcsph-summation", False), ("dfsph", False)):
+        extra = ["solver.method=wcsph", "solver.wcsph.density=summation"] if method == "wcsph-summation" else [f"solver.method={method}"]
+        sim = Simulation(load_scene(SCENES / "quick.toml", extra), device=DEVICE)
         assert sim.boundary.extrapolates_pressure is want, method
 
 

@@ -115,7 +115,8 @@ class WCSPHSolver:
         s, b = self.state, self.boundary
         self.launch(continuity_density_rate, s.count,
                     [s.x, s.v_half, s.rho, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.continuity, self.density_rate])
-        self.launch(integrate_density, s.count, [self.density_rate, s.dt, s.rho])
+        floor = self.tait.rest_density if self.tait.clamp_negative != 0 else 0.0
+        self.launch(integrate_density, s.count, [self.density_rate, s.dt, floor, s.rho])
 
     def equation_of_state(self) -> None:
         s = self.state
