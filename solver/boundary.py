@@ -5,8 +5,11 @@ Walls are :data:`~solver.model.WALL_LAYERS` lattice layers, the first half a spa
 closed, non-periodic face (so the fluid-wall distance is one spacing); outflow faces get none.
 Analytic obstacles get their surface and, where the solid is thick enough, a second layer one
 spacing inside (one layer let fast particles into a 2-spacing box and a small mesh cube); meshes
-keep one layer. psi_b = scale rho0 / sum_k W_bk over the boundary particles (Akinci's volume,
-scaled so a wall at rest gives the lattice density, :func:`~solver.model.wall_psi_scale`).
+keep one layer. Obstacles: psi_b = scale rho0 / sum_k W_bk over the boundary particles (Akinci's volume,
+scaled so a wall at rest gives the lattice density, :func:`~solver.model.wall_psi_scale`). Domain walls
+(``boundary.wall_volume = "lattice"``, the default): psi_b = m, the fluid particle's mass, since the walls
+continue the fluid's rest lattice; on a flat wall that is Akinci's scaled value, and in a tank's corner, where
+Akinci's is 13 % off, it gives the corner's fluid particle the interior's lattice.
 """
 
 from __future__ import annotations
@@ -122,8 +125,9 @@ def inner_layer(shape, spacing: float):
     return None
 
 
-def sample_boundary(scene, shapes, spacing: float) -> np.ndarray:
-    """Boundary particle positions (float64, (n, 3)): the domain walls, then each obstacle's layers."""
+def sample_boundary(scene, shapes, spacing: float) -> tuple[np.ndarray, int]:
+    """Boundary particle positions (float64, (n, 3)): the domain walls, then each obstacle's layers; and how many of
+    them are domain walls."""
     d = spacing
     parts = []
     if scene.domain.walls:
@@ -141,13 +145,14 @@ def sample_boundary(scene, shapes, spacing: float) -> np.ndarray:
             if open_hi[a]:
                 keep &= pts[:, a] < scene.domain.hi[a] + 0.25 * d
         parts.append(pts[keep])
+    walls = int(sum(len(p) for p in parts))
     for shape in shapes:
         parts.append(shape.sample_surface(d))
         inner = inner_layer(shape, d)
         if inner is not None:
             parts.append(inner.sample_surface(d))
     parts = [p for p in parts if len(p)]
-    return np.concatenate(parts) if parts else np.zeros((0, 3))
+    return (np.concatenate(parts) if parts else np.zeros((0, 3))), walls
 
 
 def needs_wall_pressure(scene) -> bool:
@@ -176,7 +181,7 @@ class Boundary:
         self.scene = scene
         self.model = model
         self.shapes = obstacle_shapes(scene)
-        self.points = sample_boundary(scene, self.shapes, model.spacing)  # float64 host copy
+        self.points, self.wall_count = sample_boundary(scene, self.shapes, model.spacing)  # float64 host copy; walls first
         self.x = self.psi = self.search = None
         self.extrapolates_pressure = needs_wall_pressure(scene)
         self.extrapolates_velocity = needs_wall_velocity(scene)
@@ -227,6 +232,8 @@ class Boundary:
         wp.launch(compute_boundary_psi, dim=nb, inputs=[self.x, self_search.lists, params, self.psi], device=device)
         if int(self_search.overflow.numpy()[0]) > 0:
             raise SimulationError("boundary particles are sampled too densely (neighbour list overflow); check obstacle sizes against the spacing")
+        if self.scene.boundary.wall_volume == "lattice" and self.wall_count:
+            self.psi[: self.wall_count].fill_(float(self.model.mass))  # the walls continue the fluid's rest lattice
 
     @property
     def lists(self):

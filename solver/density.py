@@ -98,7 +98,9 @@ def continuity_density_rate(
 
     rho_ji^H = rho0 ((1 + rho0 g . x_ji / C_B)^(1/gamma) - 1): the density step of the hydrostatic pressure between
     the pair, which the diffusion leaves alone (Fourtakas et al. 2019; Molteni & Colagrossi 2009 without it). The first
-    two sums are the time derivative of the density summation at fixed psi_b; the diffusion runs over fluid pairs only.
+    two sums, the time derivative of the density summation at fixed psi_b, are scaled by p.gradient_scale = 1/M as
+    WCSPH's pressure force is (solver/model.py), so the pair stays energy-consistent; the diffusion runs over fluid
+    pairs only.
     """
     i = wp.tid()
     xi = x[i]
@@ -126,7 +128,7 @@ def continuity_density_rate(
         b = bnd.index[i, k]
         rate_i += bpsi[b] * wp.dot(vi, sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel))
         k += 1
-    rate[i] = rate_i + 2.0 * cp.diffusion * diffusion
+    rate[i] = rate_i * p.gradient_scale + 2.0 * cp.diffusion * diffusion
 
 
 @range_safe

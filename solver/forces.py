@@ -1,7 +1,9 @@
 """Accelerations: pressure gradient, viscosity, gravity, and their boundary counterparts.
 
 Pressure (symmetric SPH gradient, Monaghan 2005):
-    a_i^p = -m sum_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij - sum_b psi_b (p_i + p_b)/rho_i^2 grad W_ib
+    a_i^p = -(1/M) [m sum_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij + sum_b psi_b (p_i + p_b)/rho_i^2 grad W_ib]
+with M the rest lattice's gradient moment under WCSPH on the continuity density (exact for a linear pressure on the
+lattice: solver/model.py; M = 1 elsewhere)
 with the wall pressure p_b = 0 (``boundary.pressure = "akinci"``: Akinci et al. 2012, the energy-consistent
 term of the density summation, as in SPlisHSPlasH) or extrapolated from the fluid (``"adami"``: Adami et
 al. 2012, :func:`~solver.boundary` ``wall_pressure``).
@@ -88,7 +90,7 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
                 if include_pressure != 0:
                     rhoj = rho[j]
                     pj_term = pressure[j] / (rhoj * rhoj)
-                    a -= p.mass * (pi_term + pj_term) * g
+                    a -= p.mass * ((pi_term + pj_term) * p.gradient_scale) * g
                     rij = ri + p.tensile_coeff * wp.max(-pj_term, 0.0)
                     if rij > 0.0:
                         fw = sph_w(wp.length(d), p.support, p.kernel) / p.tensile_w_ref
@@ -106,7 +108,7 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
                 wall_term = pi_term  # Akinci: the fluid particle's own p_i
                 if wp.static(wall_pressure):
                     wall_term = pi_term + bpressure[b] / (rhoi * rhoi)
-                a -= bpsi[b] * wall_term * g
+                a -= bpsi[b] * (wall_term * p.gradient_scale) * g
             if include_viscosity != 0 and p.boundary_viscosity > 0.0:
                 a += wall_viscosity_pair(ui - bvelocity[b], rhoi, bpsi[b], d, g, eps, p)
             k += 1

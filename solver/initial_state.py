@@ -82,3 +82,32 @@ def hydrostatic_density(x: np.ndarray, gravity, spacing: float, rest_density: fl
     np.maximum.at(top, column, height)
     depth = top[column] + 0.5 * spacing - height
     return rest_density * (1.0 + rest_density * g * depth / stiffness) ** (1.0 / exponent)
+
+
+def hydrostatic_compression(x: np.ndarray, gravity, spacing: float, rest_density: float, stiffness: float, exponent: float) -> np.ndarray:
+    """The lattice compressed along gravity to the hydrostatic Tait density: every gap of a column, from one spacing
+    below its lowest particle (the floor's first wall layer) up, shrinks by rho0 / rho of the gap's mid-depth, so the
+    particles' volumes m / rho match the spacing they occupy (float64; a copy). Without gravity the positions come
+    back unchanged."""
+    g = float(np.linalg.norm(gravity))
+    x = np.array(x, dtype=np.float64, copy=True)
+    if len(x) == 0 or g == 0.0:
+        return x
+    up = -np.asarray(gravity, dtype=np.float64) / g
+    height = x @ up
+    across = x - np.outer(height, up)
+    keys = np.round((across - across.min(axis=0)) / spacing).astype(np.int64)
+    _, column = np.unique(keys, axis=0, return_inverse=True)
+    column = column.reshape(-1)
+    rho = hydrostatic_density(x, gravity, spacing, rest_density, stiffness, exponent)
+    order = np.lexsort((height, column))
+    h, c, r = height[order], column[order], rho[order]
+    gap = np.diff(h) * (2.0 * rest_density / (r[1:] + r[:-1]))
+    gap[c[1:] != c[:-1]] = 0.0  # a new column starts at its own lowest particle
+    shifted = np.concatenate([[0.0], np.cumsum(gap)])
+    start = np.concatenate([[True], c[1:] != c[:-1]])
+    base_index = np.maximum.accumulate(np.where(start, np.arange(len(h)), 0))
+    # the gap below the lowest particle (to the wall layer one spacing under it) shrinks too
+    new_h = h[base_index] - spacing * (1.0 - rest_density / r[base_index]) + shifted - shifted[base_index]
+    x[order] += np.outer(new_h - h, up)
+    return x

@@ -48,6 +48,7 @@ class SphParams:
     tensile_coeff: float  # Monaghan (2000) artificial-pressure factor eps for negative pressures
     tensile_w_ref: float  # W(d), the kernel at one particle spacing [1/m^3]
     kernel: int  # the SPH kernel (solver/kernels.py KERNEL_IDS: 0 cubic spline, 1 Wendland C2)
+    gradient_scale: float  # 1 / M: WCSPH's pressure force and continuity rate exact for linear fields on the rest lattice (1 elsewhere)
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,8 @@ class Model:
     open_hi: tuple = (False, False, False)
     support_factor: float = 2.0  # H / d
     kernel: str = "cubic_spline"  # particles.kernel
+    gradient_moment: float = 1.0  # M = -sum_j V_j (x_j - x_i)_y (grad W)_y on the rest lattice (1.020 cubic, 0.950 Wendland at H = 2d)
+    gradient_scale: float = 1.0  # 1 / M where the pressure solver applies it (WCSPH on the continuity density), else 1
 
     @staticmethod
     def from_scene(scene: Scene) -> "Model":
@@ -83,6 +86,8 @@ class Model:
         wsum = float(sph_w_np(np.linalg.norm(offsets, axis=1), H, kernel).sum())
         mass = rho0 / wsum  # an interior lattice particle has exactly rho0
         grads = sph_grad_w_np(offsets, H, kernel)
+        moment = float(-(offsets[:, 1] * grads[:, 1]).sum() / wsum)
+        normalised = scene.solver.method == "wcsph" and scene.solver.wcsph.density == "continuity"
         sum_grad = grads.sum(axis=0)
         sum_grad_sq = float((grads * grads).sum())
         denom = 2.0 * (mass / rho0) ** 2 * (float(sum_grad @ sum_grad) + sum_grad_sq)
@@ -105,6 +110,8 @@ class Model:
             open_hi=scene.domain.open_mask()[1],
             support_factor=scene.particles.support_factor,
             kernel=kernel,
+            gradient_moment=moment,
+            gradient_scale=1.0 / moment if normalised else 1.0,
         )
 
     def params(self) -> SphParams:
@@ -127,6 +134,7 @@ class Model:
         p.tensile_coeff = self.tensile_coeff
         p.tensile_w_ref = float(sph_w_np(np.array([self.spacing]), self.support, self.kernel)[0])
         p.kernel = KERNEL_IDS[self.kernel]
+        p.gradient_scale = self.gradient_scale
         return p
 
     @property

@@ -302,6 +302,10 @@ class BoundarySettings:
         metadata=_doc("wall pressure in the pressure force: akinci (the fluid particle's own p_i only, energy-consistent), adami (p_b extrapolated from the wall particle's fluid neighbours with the hydrostatic term, Adami et al. 2012; WCSPH and PCISPH), or auto: adami with PCISPH (with akinci a wall-side particle's own pressure cannot push it off the wall, and PCISPH's pressure at corners runs away at fine spacing) and with WCSPH on the continuity density (akinci lets particles through the floor of a still tank), akinci with DFSPH and with WCSPH on the density summation (docs/method.md)"),
     )
 
+    wall_volume: Literal["lattice", "akinci"] = field(
+        default="lattice",
+        metadata=_doc("the domain walls' particle volumes psi_b: lattice (psi_b = the fluid particle mass: the walls continue the fluid's rest lattice, so a fluid particle in a corner sees the interior's lattice) or akinci (psi_b = scale rho0 / sum_k W_bk over the boundary particles, Akinci et al. 2012: about 13 % off at the tank's corners); obstacles always use akinci"),
+    )
     wall_velocity: Literal["extrapolated", "zero"] = field(
         default="extrapolated",
         metadata=_doc("wall particles' velocity in the wall friction: extrapolated (u_b = -(sum_f u_f W_bf) / sum_f W_bf over its fluid neighbours, so the velocity vanishes at the wall face: the no-slip condition of Adami et al. 2012) or zero (u_b = 0 at the wall particles, half a spacing and more behind the face: the fluid slips); acts only with viscosity > 0"),

@@ -115,6 +115,7 @@ class Simulation:
         check_memory(self.device, scene, model, max(lattice_estimate(scene), scene.particles.capacity), 0)
         self.boundary = Boundary(scene, model)
         fluid_x, fluid_v, self.removed_in_obstacles = initial_fluid(scene, self.boundary.shapes)
+        fluid_x = solver_class(scene.solver.method).initial_positions(scene, model, fluid_x)  # WCSPH: compressed to its start density
         n0 = len(fluid_x)
         capacity = required_capacity(scene, n0, model.spacing)
         check_memory(self.device, scene, model, capacity, self.boundary.count)

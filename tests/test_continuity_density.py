@@ -2,19 +2,21 @@
 
 Known answers:
 - the start: rho from the Tait equation of rho0 g (H - y) gives back p = rho0 g (H - y) exactly at frame 0;
-- the rate without diffusion is the time derivative of the density summation (walls included), checked against a
-  central difference of the summation along a smooth velocity field;
+- the rate without diffusion is 1/M times the time derivative of the density summation (walls included; M = 1.020,
+  the rest lattice's gradient moment, which WCSPH's pressure force divides by too), checked against a central
+  difference of the summation along a smooth velocity field;
 - the diffusion with the hydrostatic correction (Fourtakas et al. 2019) leaves the hydrostatic density alone in the
   bulk, where Molteni & Colagrossi's form without it diffuses it away at O(delta h c0 rho0 g / c0^2 / d);
-- the still tank with water's viscosity stays near rest and hydrostatic for 0.3 s: measured 4.6 mm/s and 2.7 %, bounded
-  at 8 mm/s and 4 % (the issue's targets are 5 mm/s and 1 % at 2 s; what is left is a vertical oscillation of the
-  column, which starts 1.8 % of g out of balance: the floor corners and the uncompressed lattice, docs/method.md).
+- the still tank with water's viscosity stays at rest and hydrostatic for 0.3 s: measured 2.3 mm/s and 0.42 %, bounded
+  at the issue's targets, 5 mm/s and 1 % (the start is in balance: lattice-volume walls, the lattice compressed to
+  the start density, the pressure force divided by the lattice's gradient moment; what is left is the column's
+  first acoustic mode, about +-1 %, which the density diffusion damps).
 
 Broken on purpose to see them fail: the start from the summed density (frame-0 pressure off by 3.7 kPa, 95 % of
-rho0 g H, at the surface: the start test failed, and the still test at 16 mm/s); the wall sum left out of the rate
+rho0 g H, at the surface: the start test failed); the wall sum left out of the rate
 (error 5.8x the rate's scale next to the walls: the rate test failed); the hydrostatic term's sign flipped (bulk
-diffusion rate 2x Molteni's: the diffusion test failed); ``solver.wcsph.density=summation`` (the still tank read 56 % pressure error and 190 mm/s at 0.3 s: the still test
-failed).
+diffusion rate 2x Molteni's: the diffusion test failed); ``solver.wcsph.density=summation`` (the still tank read 56 %
+pressure error and 190 mm/s at 0.3 s) and ``boundary.wall_volume=akinci`` (5.4 mm/s, 3.4 %): the still test failed.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import warp as wp
 from devices import DEVICE
 from paths import SCENES
 from turbsph.solver.density import ContinuityParams, continuity_density_rate
-from turbsph.solver.initial_state import hydrostatic_density
+from turbsph.solver.initial_state import hydrostatic_compression, hydrostatic_density
 from turbsph.solver.scene import load_scene
 from turbsph.solver.simulation import Simulation
 
@@ -54,6 +56,21 @@ def test_hydrostatic_density_is_the_tait_density_of_the_depth():
     assert np.all(hydrostatic_density(x, (0.0, 0.0, 0.0), d, rho0, B, 7.0) == rho0)
 
 
+def test_the_start_lattice_is_compressed_to_its_density():
+    """Each gap of a column, from one spacing below its lowest particle, shrinks by rho0 / rho of its mid-depth (so the
+    volumes m / rho fill the column), and the lowest particle keeps its distance d rho0/rho to the floor's wall layer.
+    Broken on purpose: the gap below the lowest particle left out (the floor-gap assertion failed)."""
+    d, rho0, B = 0.1, 1000.0, 2.0e4
+    x = np.array([[0.05, 0.05 + d * k, 0.05] for k in range(10)])
+    y = hydrostatic_compression(x, (0.0, -G, 0.0), d, rho0, B, 7.0)[:, 1]
+    rho = hydrostatic_density(x, (0.0, -G, 0.0), d, rho0, B, 7.0)
+    np.testing.assert_allclose(np.diff(y), d * 2 * rho0 / (rho[1:] + rho[:-1]), rtol=1e-12)
+    np.testing.assert_allclose(y[0] - (0.05 - d), d * rho0 / rho[0], rtol=1e-12)
+    settle = x[-1, 1] - y[-1]  # the 1 m column under its own weight: about rho0 g H^2 / (2 gamma B) = 35 mm at c = 12 m/s
+    assert abs(settle / (rho0 * G / (2 * 7.0 * B)) - 1.0) < 0.15, settle
+    np.testing.assert_array_equal(hydrostatic_compression(x, (0.0, 0.0, 0.0), d, rho0, B, 7.0), x)
+
+
 def test_frame_zero_pressure_is_hydrostatic():
     sim = tank()
     x, p = sim.state.x.numpy()[: sim.particle_count], sim.state.pressure.numpy()[: sim.particle_count]
@@ -77,7 +94,7 @@ def _rate(sim, v, diffusion: float, stiffness: float | None = None) -> np.ndarra
 
 
 def test_rate_is_the_time_derivative_of_the_summation():
-    """d rho/dt with delta = 0 against (rho_sum(x + e v) - rho_sum(x - e v)) / 2e, on a jittered tank lattice (walls included)."""
+    """d rho/dt with delta = 0 against (rho_sum(x + e v) - rho_sum(x - e v)) / 2e / M, on a jittered tank lattice (walls included)."""
     sim = tank()
     s, n, d = sim.state, sim.particle_count, sim.model.spacing
     rng = np.random.default_rng(3)
@@ -99,7 +116,8 @@ def test_rate_is_the_time_derivative_of_the_summation():
     fd = (summed(e) - summed(-e)) / (2 * e)
     scale = np.abs(fd).mean()
     assert scale > 10.0  # the field does compress the lattice [kg/m^3/s]
-    assert np.abs(rate - fd).max() < 0.02 * scale
+    assert abs(sim.model.gradient_moment - 1.020) < 1e-3
+    assert np.abs(rate - sim.model.gradient_scale * fd).max() < 0.02 * scale
 
 
 def test_diffusion_keeps_the_hydrostatic_density():
@@ -119,15 +137,15 @@ def test_diffusion_keeps_the_hydrostatic_density():
 
 
 def test_still_tank_stays_still_and_hydrostatic():
-    """0.3 s of the tank at d = 4 cm with water's viscosity: mean speed < 8 mm/s, bulk pressure within 4 % of rho0 g (H - y)."""
+    """0.3 s of the tank at d = 4 cm with water's viscosity: mean speed < 5 mm/s, bulk pressure within 1 % of rho0 g (H - y)."""
     sim = tank(["output.frames=3", "output.frame_rate=10"])
     for _ in range(3):
         sim.advance_frame()
     f = sim.frame()
     speed = float(f.point_data["speed"].mean())
     error = bulk_pressure_error(f.positions, f.point_data["pressure"], sim.model.spacing, sim.model.rest_density)
-    assert 0.0 <= speed < 8e-3, speed
-    assert 0.0 <= error < 0.04, error
+    assert 0.0 <= speed < 5e-3, speed
+    assert 0.0 <= error < 0.01, error
 
 
 def test_density_floor_where_pressure_is_clamped():

@@ -303,6 +303,11 @@ class DFSPHSolver:
         """The warm starts (kappa dt^2, kappa^v dt): carried between steps, permuted with the particles, checkpointed."""
         return {"stored_density": self.stored_density, "stored_divergence": self.stored_divergence}
 
+    @staticmethod
+    def initial_positions(scene, model, x):
+        """The starting lattice as given (the density is summed from it)."""
+        return x
+
     def before_drift_passes(self, device_loops: bool = False) -> list:
         """Nothing between the kick and the drift (the density is summed every step)."""
         return []

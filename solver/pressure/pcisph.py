@@ -154,6 +154,11 @@ class PCISPHSolver:
         """Per-particle state this solver carries between steps: none (it starts every solve from zero)."""
         return {}
 
+    @staticmethod
+    def initial_positions(scene, model, x):
+        """The starting lattice as given (the density is summed from it)."""
+        return x
+
     def before_drift_passes(self, device_loops: bool = False) -> list:
         """Nothing between the kick and the drift (the density is summed every step)."""
         return []

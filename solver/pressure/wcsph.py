@@ -79,6 +79,19 @@ class WCSPHSolver:
     def bytes_per_particle(scene) -> int:
         return 4 if scene.solver.wcsph.density == "continuity" else 0  # the density rate
 
+    @staticmethod
+    def initial_positions(scene, model, x):
+        """The starting lattice, compressed along gravity to the hydrostatic Tait density with the continuity density
+        (solver/initial_state.py ``hydrostatic_compression``); as given with the summation."""
+        from ..initial_state import hydrostatic_compression
+        from ..model import expected_max_speed
+
+        ws = scene.solver.wcsph
+        if ws.density != "continuity":
+            return x
+        c = ws.speed_of_sound or 10.0 * expected_max_speed(scene)
+        return hydrostatic_compression(x, scene.gravity, model.spacing, model.rest_density, model.rest_density * c * c / ws.exponent, ws.exponent)
+
     def carried_arrays(self) -> dict:
         """Per-particle state this solver carries between steps: none (it starts every solve from zero)."""
         return {}
