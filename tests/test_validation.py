@@ -1,9 +1,7 @@
 """Accuracy against analytic solutions and experiments (CPU, small resolutions; tolerances stated).
 
-Measured on this project's CPU runs (2026-12-12), for orientation:
-hydrostatic bulk pressure max bin error 5.2 % (WCSPH) / 6.0 % (PCISPH) of rho0 g H, slope error 5.3 % / 6.8 %;
-Taylor-Green (d = 0.025, t = 0.5) kinetic energy 12 % below analytic, decay-rate error 12 %, L1 velocity error 19 %;
-Koshizuka-Oka surge front mean relative error 11.9 % (KO 1996), 14.5 % / 15.1 % (Martin & Moyce), SPH leading.
+Measured on this project's CPU runs (2026-12-17), for orientation: each test's docstring; the Koshizuka-Oka surge
+front mean relative error 12.1 % (KO 1996), 15.3 % / 15.3 % (Martin & Moyce), SPH leading.
 """
 
 import pytest
@@ -11,15 +9,19 @@ import pytest
 import validation_cases as vc
 
 
-@pytest.mark.parametrize("method", ["wcsph", "pcisph"])
-def test_hydrostatic_pressure(method):
+@pytest.mark.parametrize("method, bin_bound, slope_bound", [("wcsph", 0.03, 0.05), ("pcisph", 0.015, 0.02)])
+def test_hydrostatic_pressure(method, bin_bound, slope_bound):
+    """The sample tank (nu = 1e-2), 1.5 s. Measured 2026-12-17: largest layer error 1.5 % WCSPH (continuity density)
+    / 0.38 % PCISPH of rho0 g H, slope error 2.6 % / 0.37 %, largest speed 21 mm/s. Seen failing on purpose:
+    ``solver.wcsph.density=summation`` (WCSPH: 5.7 % layer, 6.2 % slope, 131 mm/s); ``boundary.pressure=akinci``
+    (PCISPH: 5.7 %, 6.4 %)."""
     r = vc.run_hydrostatic(method, ["output.frames=15"])
     print(method, r)
     assert r["inside"], "a particle left the tank"
     assert r["ids_kept"] and r["particles"] == 2400
-    assert r["bin_error_max"] < 0.10  # bulk layer-mean pressure within 10 % of rho0 g H
-    assert r["slope_error"] < 0.10  # dp/dy within 10 % of -rho0 g
-    assert r["max_speed"] < 0.1  # settled
+    assert r["bin_error_max"] < bin_bound  # bulk layer-mean pressure, a fraction of rho0 g H
+    assert r["slope_error"] < slope_bound  # dp/dy against -rho0 g
+    assert r["max_speed"] < 0.05  # settled
 
 
 def test_taylor_green_decay():
