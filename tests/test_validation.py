@@ -27,8 +27,8 @@ def test_hydrostatic_pressure(method, bin_bound, slope_bound):
 def test_taylor_green_decay():
     """2D vortex, Re 100, d = L/40, WCSPH (continuity density, delta-SPH) with shifting, t = 0.5 against the analytic decay.
 
-    Measured 2026-12-17 (CPU, docs/benchmarks/cpu/kernel_density_check.json): energy error at t = 0.5 2.4 %, fitted
-    decay-rate error 0.48 %, L1 velocity error 2.3 %. Seen failing on purpose: ``solver.wcsph.density=summation``
+    Measured 2026-12-17 (CPU, docs/benchmarks/cpu/kernel_density_laminar_balanced.json): energy error at t = 0.5
+    2.2 %, fitted decay-rate error 0.27 %, L1 velocity error 2.6 %. Seen failing on purpose: ``solver.wcsph.density=summation``
     (no density diffusion: decay-rate error 11.4 %, L1 32 %, the compressive noise left undamped); Monaghan's 2(d+2)
     nu (u_ij . x_ij) viscosity (energy error 12.1 %, on the summation); particle shifting off (energy error 99 %).
     """
