@@ -63,25 +63,37 @@ def lattice_estimate(scene) -> int:
     return sum(int(np.prod([(h - l) / d for l, h in zip(b.lo, b.hi)])) for b in scene.fluid_blocks)
 
 
+def _lattice_columns(x: np.ndarray, gravity, spacing: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """|g|, the unit vector against gravity, each particle's height along it, and its lattice column (sites whole
+    spacings apart across gravity)."""
+    g = float(np.linalg.norm(gravity))
+    up = -np.asarray(gravity, dtype=np.float64) / g
+    height = x @ up
+    across = x - np.outer(height, up)  # position in the plane normal to gravity
+    keys = np.round((across - across.min(axis=0)) / spacing).astype(np.int64)
+    _, column = np.unique(keys, axis=0, return_inverse=True)
+    return g, up, height, column.reshape(-1)
+
+
+def _column_tait_density(g: float, height: np.ndarray, column: np.ndarray, spacing: float, rest_density: float, stiffness: float,
+                         exponent: float) -> np.ndarray:
+    """The Tait density of rho0 g (top of the particle's column + d/2 - its height)."""
+    top = np.full(column.max() + 1, -np.inf)
+    np.maximum.at(top, column, height)
+    depth = top[column] + 0.5 * spacing - height
+    return rest_density * (1.0 + rest_density * g * depth / stiffness) ** (1.0 / exponent)
+
+
 def hydrostatic_density(x: np.ndarray, gravity, spacing: float, rest_density: float, stiffness: float, exponent: float) -> np.ndarray:
     """rho_i = rho0 (1 + rho0 |g| depth_i / C_B)^(1/gamma): the Tait density of the hydrostatic pressure (float64).
 
     depth_i is the height of the top of particle i's water column above it (the highest particle of the column of
     cells ``spacing`` wide, across gravity, plus half a spacing). Without gravity every particle gets rho0.
     """
-    g = float(np.linalg.norm(gravity))
-    if len(x) == 0 or g == 0.0:
+    if len(x) == 0 or float(np.linalg.norm(gravity)) == 0.0:
         return np.full(len(x), rest_density, dtype=np.float64)
-    up = -np.asarray(gravity, dtype=np.float64) / g
-    height = x @ up
-    across = x - np.outer(height, up)  # position in the plane normal to gravity
-    keys = np.round((across - across.min(axis=0)) / spacing).astype(np.int64)  # lattice columns: whole spacings apart
-    _, column = np.unique(keys, axis=0, return_inverse=True)
-    column = column.reshape(-1)
-    top = np.full(column.max() + 1, -np.inf)
-    np.maximum.at(top, column, height)
-    depth = top[column] + 0.5 * spacing - height
-    return rest_density * (1.0 + rest_density * g * depth / stiffness) ** (1.0 / exponent)
+    g, _, height, column = _lattice_columns(x, gravity, spacing)
+    return _column_tait_density(g, height, column, spacing, rest_density, stiffness, exponent)
 
 
 def hydrostatic_compression(x: np.ndarray, gravity, spacing: float, rest_density: float, stiffness: float, exponent: float) -> np.ndarray:
@@ -89,17 +101,11 @@ def hydrostatic_compression(x: np.ndarray, gravity, spacing: float, rest_density
     below its lowest particle (the floor's first wall layer) up, shrinks by rho0 / rho of the gap's mid-depth, so the
     particles' volumes m / rho match the spacing they occupy (float64; a copy). Without gravity the positions come
     back unchanged."""
-    g = float(np.linalg.norm(gravity))
     x = np.array(x, dtype=np.float64, copy=True)
-    if len(x) == 0 or g == 0.0:
+    if len(x) == 0 or float(np.linalg.norm(gravity)) == 0.0:
         return x
-    up = -np.asarray(gravity, dtype=np.float64) / g
-    height = x @ up
-    across = x - np.outer(height, up)
-    keys = np.round((across - across.min(axis=0)) / spacing).astype(np.int64)
-    _, column = np.unique(keys, axis=0, return_inverse=True)
-    column = column.reshape(-1)
-    rho = hydrostatic_density(x, gravity, spacing, rest_density, stiffness, exponent)
+    g, up, height, column = _lattice_columns(x, gravity, spacing)
+    rho = _column_tait_density(g, height, column, spacing, rest_density, stiffness, exponent)
     order = np.lexsort((height, column))
     h, c, r = height[order], column[order], rho[order]
     gap = np.diff(h) * (2.0 * rest_density / (r[1:] + r[:-1]))

@@ -27,9 +27,14 @@ def tait_pressure(rho: wp.array(dtype=float), tp: TaitParams, pressure: wp.array
     pressure[i] = pr + tp.background_pressure
 
 
+def tait_stiffness(rest_density: float, speed_of_sound: float, exponent: float) -> float:
+    """B = rho0 c^2 / gamma [Pa] (float64)."""
+    return rest_density * speed_of_sound**2 / exponent
+
+
 def tait_params(*, rest_density: float, speed_of_sound: float, exponent: float, background_pressure: float, clamp_negative: bool) -> TaitParams:
     tp = TaitParams()
-    tp.stiffness = rest_density * speed_of_sound**2 / exponent
+    tp.stiffness = tait_stiffness(rest_density, speed_of_sound, exponent)
     tp.exponent = exponent
     tp.rest_density = rest_density
     tp.background_pressure = background_pressure
@@ -51,10 +56,9 @@ class WCSPHSolver:
         self.viscosity_in_forces = viscosity_in_forces  # the force pass carries the viscosity (and the wall velocity it needs)
         self.external = external  # the previous step's f_ext, added to a_t (turbulence.external_force = "before_solve")
         from ..forces import TERM_GRAVITY, TERM_PRESSURE, TERM_VISCOSITY, accelerations_kernel
-        from ..model import expected_max_speed
 
         ws = scene.solver.wcsph
-        self.sound_speed = ws.speed_of_sound or 10.0 * expected_max_speed(scene)
+        self.sound_speed = self.speed_of_sound(scene)
         self.tait = tait_params(rest_density=model.rest_density, speed_of_sound=self.sound_speed, exponent=ws.exponent,
                                 background_pressure=ws.background_pressure, clamp_negative=ws.clamp_negative_pressure)
         self.state, self.params, self.fluid, self.boundary = state, params, fluid, boundary
@@ -80,17 +84,23 @@ class WCSPHSolver:
         return 4 if scene.solver.wcsph.density == "continuity" else 0  # the density rate
 
     @staticmethod
+    def speed_of_sound(scene) -> float:
+        """c [m/s]: ``solver.wcsph.speed_of_sound``, else 10x the largest expected speed."""
+        from ..model import expected_max_speed
+
+        return scene.solver.wcsph.speed_of_sound or 10.0 * expected_max_speed(scene)
+
+    @staticmethod
     def initial_positions(scene, model, x):
         """The starting lattice, compressed along gravity to the hydrostatic Tait density with the continuity density
         (solver/initial_state.py ``hydrostatic_compression``); as given with the summation."""
         from ..initial_state import hydrostatic_compression
-        from ..model import expected_max_speed
 
         ws = scene.solver.wcsph
         if ws.density != "continuity":
             return x
-        c = ws.speed_of_sound or 10.0 * expected_max_speed(scene)
-        return hydrostatic_compression(x, scene.gravity, model.spacing, model.rest_density, model.rest_density * c * c / ws.exponent, ws.exponent)
+        stiffness = tait_stiffness(model.rest_density, WCSPHSolver.speed_of_sound(scene), ws.exponent)
+        return hydrostatic_compression(x, scene.gravity, model.spacing, model.rest_density, stiffness, ws.exponent)
 
     def carried_arrays(self) -> dict:
         """Per-particle state this solver carries between steps: none (it starts every solve from zero)."""
