@@ -389,6 +389,14 @@ class TurbulenceSettings:
     normal: ScaleSettings = field(default_factory=ScaleSettings, metadata=_doc("normal-scale vorticity (SPH curl, Eq. 3)"))
     small: SmallScaleSettings = field(default_factory=SmallScaleSettings, metadata=_doc("small-scale vorticity (SSV model)"))
     kernel_output: bool = field(default=False, metadata=_doc("write the instant-kernel positions of every frame as their own series (Figure 4)"))
+    confine: Literal["vortex_cores", "everywhere"] = field(
+        default="vortex_cores",
+        metadata=_doc("where Eq. 6 acts: vortex_cores weighs each scale's force by chi = chi_Q chi_nu of that scale's velocity gradient: its rotation dominance max(0, (|Omega|^2 - |S|^2) / (|Omega|^2 + |S|^2)) (1 in a rigid rotation, 0 in a plane shear) times the numerical share nu_num / (nu_num + nu) of its dissipation (docs/method.md); everywhere is Eq. 6 as the paper writes it"),
+    )
+    numerical_viscosity: float = field(
+        default=0.018,
+        metadata=_doc("c of the particle scale's numerical viscosity nu_num = c |omega| H^2 in chi_nu (confine = vortex_cores); measured on the 2D vortex, Wendland C2, H = 2d: 0.018 (lab/numerical_viscosity.py); 1e-4..1"),
+    )
     external_force: Literal["after_solve", "before_solve"] = field(
         default="after_solve",
         metadata=_doc("where f_ext (confinement, and the viscosity on the Hermite u_t) enters: after_solve adds this step's f_ext to u_{t+1/2} and a_t after the pressure solve; before_solve adds it to the next step's non-pressure forces, so the pressure solve and the Hermite tangents see it (one step late)"),
@@ -397,6 +405,7 @@ class TurbulenceSettings:
     def __post_init__(self):
         _check(self.hermite_threshold >= 0.0, "hermite_threshold", "must be >= 0")
         _check(0.0 <= self.epsilon <= 5.0, "epsilon", f"must be in [0, 5], got {self.epsilon}")
+        _check(1e-4 <= self.numerical_viscosity <= 1.0, "numerical_viscosity", f"must be in [1e-4, 1], got {self.numerical_viscosity}")
 
     def active_scales(self) -> tuple[str, ...]:
         """The vorticity scales this scene computes, in the order large, normal, small: epsilon > 0 and k > 0

@@ -82,14 +82,18 @@ def test_eq12_relaxes_and_attenuates_a_uniform_carried_vorticity_at_the_stated_r
     assert np.abs(got - expected).max() < 1e-5 * np.linalg.norm(w0)
 
 
-def test_eq6_confinement_spins_a_vortex_patch_up_along_its_own_rotation():
+@pytest.mark.parametrize("confine, chi", [("everywhere", 1.0), ("vortex_cores", 0.37)])
+def test_eq6_confinement_spins_a_vortex_patch_up_along_its_own_rotation(confine, chi):
     """A Gaussian vortex tube of carried vorticity w = (0, 0, W exp(-r^2 / R^2)), r the distance from the z axis through
-    the block's centre: eta points to the axis, N x w along +theta = z x r_hat, |f| = k eps |w| (N is a unit vector):
-    the force turns the water the way it already turns.
+    the block's centre: eta points to the axis, N x w along +theta = z x r_hat, |f| = chi k eps |w| (N is a unit vector):
+    the force turns the water the way it already turns. Under ``confine = "vortex_cores"`` the scale's weight chi is
+    laid on the particles (its known answers: tests/test_vorticity_known_answers.py).
 
-    Broken on purpose: N = -eta / |eta| in confinement.py (the direction test failed: cosine -1)."""
+    Broken on purpose: N = -eta / |eta| in confinement.py (the direction test failed: cosine -1); the weight left out of
+    the normal scale's force in vorticity.py (the vortex_cores case failed: |f| 2.7x too large)."""
     k, eps = 1.0, 0.1
-    sim = _sim(["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.small.k=0", f"turbulence.normal.k={k}"])
+    sim = _sim(["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.small.k=0", f"turbulence.normal.k={k}",
+                f'turbulence.confine="{confine}"'])
     s, n, cap = sim.state, sim.particle_count, sim.capacity
     x = s.x.numpy()[:n].astype(np.float64)
     axis = np.array([0.5, 0.5, 0.0])
@@ -101,6 +105,8 @@ def test_eq6_confinement_spins_a_vortex_patch_up_along_its_own_rotation():
     w[:, 2] = W * np.exp(-((r / R) ** 2))
     scale = sim.turbulence.scales["normal"]
     _assign(scale.carried_next, w, cap)
+    if scale.weight is not None:
+        _assign(scale.weight, np.full(n, chi), cap)
     sim.turbulence.accel_ext.zero_()
     dict(sim.passes)["vorticity confinement (Eq. 6)"]()
     f = sim.turbulence.accel_ext.numpy()[:n].astype(np.float64)
@@ -113,7 +119,7 @@ def test_eq6_confinement_spins_a_vortex_patch_up_along_its_own_rotation():
     fl = f[flank]
     cosine = (fl * theta).sum(axis=1) / (np.linalg.norm(fl, axis=1) * np.linalg.norm(theta, axis=1))
     assert cosine.min() > 0.99
-    assert np.allclose(np.linalg.norm(fl, axis=1), k * eps * w[flank, 2], rtol=1e-4)
+    assert np.allclose(np.linalg.norm(fl, axis=1), chi * k * eps * w[flank, 2], rtol=1e-4)
 
 
 def test_div_tau_of_an_analytic_stress():

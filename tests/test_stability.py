@@ -79,11 +79,13 @@ def _main(argv) -> int:
 
 
 def test_benchmark_entry_point_writes_json_and_markdown(tmp_path):
+    """The bench end to end; the strong trial (epsilon 5, Eq. 6 everywhere as the paper writes it) must run away
+    (on vortex cores only, the same trial did not run away)."""
     md = tmp_path / "stability.md"
     md.write_text(f"# Stability\n\nhand-written text\n\n{bs.RESULTS_BEGIN}\nold\n{bs.RESULTS_END}\n\nmore text\n")
     out = tmp_path / "stability.json"
     code = _main([
-        "--frames", "5", "--set", "particles.spacing=0.03", "--set", 'boundary.pressure="akinci"', "--solvers", "pcisph", "--turbulence", "off", "--tol", "0.5", "--scan", "0.5",
+        "--frames", "5", "--set", "particles.spacing=0.03", "--set", 'boundary.pressure="akinci"', "--set", 'turbulence.confine="everywhere"', "--solvers", "pcisph", "--turbulence", "off", "--tol", "0.5", "--scan", "0.5",
         "--epsilons", "0,5", "--runaway", "0.5", "--json", str(out), "--markdown", str(md), "--machine", "test VM",
     ])
     assert code == 0

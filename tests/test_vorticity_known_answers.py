@@ -87,3 +87,36 @@ def test_a_uniformly_moving_block_keeps_its_speed_under_the_full_method():
     assert abs(u / u0 - 1.0) <= 1e-3
     for name in ("large", "normal", "small"):
         assert np.abs(frame.point_data[f"vorticity_{name}"]).max() <= 1e-3 * np.linalg.norm(UNIFORM) / sim.model.support
+
+
+SHEAR_RATE = 0.8  # [1/s]
+
+
+@pytest.mark.parametrize("scale", ["normal", "large"])
+def test_confinement_weight_is_one_in_a_rigid_rotation_and_zero_in_a_plane_shear(scale):
+    """Eq. 6's weight chi = chi_Q chi_nu (``turbulence.confine = "vortex_cores"``, solver/turbulence/confinement.py) from
+    each resolved scale's own velocity gradient, on every particle of a free block: for a rigid rotation (a vortex core)
+    chi_Q = 1 and chi is the numerical share nu_num / (nu_num + nu), nu_num = c |2 Omega| H^2; 0 for a plane shear
+    u = (gamma y, 0, 0) (|Omega| = |S|: the confinement would push a channel's flow along its walls) and for a pure
+    strain (gamma x, -gamma y, 0).
+
+    Broken on purpose: chi = |Omega|^2 / (|Omega|^2 + |S|^2) (no Q-criterion) failed the shear at 0.5 everywhere; the
+    large scale's chi taken from the uncorrected G (no L^-1) failed the rotation, chi 0.32-0.95."""
+    sim = _sim("free surface")
+    centre = 0.5 * (np.asarray(sim.scene.fluid_blocks[0].lo) + np.asarray(sim.scene.fluid_blocks[0].hi))
+    nu = sim.model.viscosity / sim.model.viscosity_moment  # the applied viscosity
+    nu_num = sim.scene.turbulence.numerical_viscosity * np.linalg.norm(2 * OMEGA) * sim.model.support ** 2
+    fields = {
+        "rotation": (lambda x: np.cross(OMEGA, x - centre), nu_num / (nu_num + nu)),
+        "shear": (lambda x: np.stack([SHEAR_RATE * (x[:, 1] - centre[1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1), 0.0),
+        "strain": (lambda x: np.stack([SHEAR_RATE * (x[:, 0] - centre[0]), -SHEAR_RATE * (x[:, 1] - centre[1]), 0 * x[:, 0]], axis=1), 0.0),
+    }
+    n = sim.particle_count
+    for name, (velocity, expected) in fields.items():
+        _computed(sim, velocity)
+        chi = sim.turbulence.scales[scale].weight.numpy()[:n]
+        covered = chi > 0 if scale == "large" and expected > 0 else np.ones(n, bool)  # particles with a valid kernel in reach
+        assert 0.1 < expected < 0.999 or expected == 0.0  # both factors at work in the rotation
+        print(scale, name, "chi in", chi.min(), chi.max(), "covered", covered.mean())
+        assert covered.mean() > 0.95
+        assert np.abs(chi[covered] - expected).max() < 2e-3 * max(expected, 1.0), f"{scale} {name}: chi in [{chi.min():.3g}, {chi.max():.3g}], expected {expected}"

@@ -21,6 +21,7 @@ class ScaleState:
     source_rate: float
     attenuation: float
     strength: float  # k epsilon of Eq. 6
+    weight: wp.array(dtype=float)  # the force's rotation-dominance weight chi per particle (confine = "vortex_cores"; else None)
 
 
 @wp.func

@@ -23,6 +23,7 @@ from ..kernels import cubic_grad_w, cubic_w
 from ..model import SphParams
 from ..neighbors import image_active, image_count, image_offset
 from ..passes import Launcher, range_safe
+from .confinement import confinement_weight
 from .normal import curl_of_gradient, gradient_pair, well_conditioned
 from .poisson_disk import PoissonDiskSampler
 
@@ -125,8 +126,10 @@ def kernel_vorticity(
     use_images: int,
     h_large: float,
     symmetric: int,
+    numerical_viscosity: float,
     omega: wp.array(dtype=wp.vec3),
     valid: wp.array(dtype=float),
+    chi: wp.array(dtype=float),
 ):
     """Eq. 5: omega_k = -rho_k sum_l m_l (u_k/rho_k^2 + u_l/rho_l^2) x grad W_kl (symmetric != 0, the paper's form;
     not zero for a uniform flow on Poisson-disk kernels), else the difference form with the kernel-gradient
@@ -134,7 +137,8 @@ def kernel_vorticity(
     the centroids c_k = X_k + offset_k the averages u_L,k belong to: zero for a uniform flow and exact for every
     linear field wherever L is well conditioned (solver/turbulence/normal.py). A kernel whose neighbour kernels
     cannot give a gradient (L ill conditioned: a few neighbours, all in one plane) gets valid = 0 and takes no
-    part in Eq. 6's eta or in the interpolation back to the particles."""
+    part in Eq. 6's eta or in the interpolation back to the particles. ``chi``: the kernel's rotation dominance
+    (solver/turbulence/confinement.py's chi) of G L^-1, 0 where L is ill conditioned (both forms)."""
     k = wp.tid()
     c = centers[k]
     rk = rho_large[k]
@@ -152,18 +156,21 @@ def kernel_vorticity(
                     if symmetric != 0:
                         rl = rho_large[l]
                         w -= (rk * rl * volume[l]) * wp.cross(uk + u_large[l] / (rl * rl), g)
-                    else:
-                        grad_u += gradient_pair(u_large[l] - u_large[k], volume[l], g)
-                        moment += gradient_pair(offset[l] - offset[k] - d, volume[l], g)
+                    grad_u += gradient_pair(u_large[l] - u_large[k], volume[l], g)
+                    moment += gradient_pair(offset[l] - offset[k] - d, volume[l], g)
     ok = float(1.0)
-    if symmetric == 0:
-        if well_conditioned(moment):
-            w = curl_of_gradient(grad_u * wp.inverse(moment))
-        else:
-            w = wp.vec3(0.0)
-            ok = 0.0
+    rotation = float(0.0)
+    if well_conditioned(moment):
+        a = grad_u * wp.inverse(moment)
+        rotation = confinement_weight(a, p, numerical_viscosity)
+        if symmetric == 0:
+            w = curl_of_gradient(a)
+    elif symmetric == 0:
+        w = wp.vec3(0.0)
+        ok = 0.0
     omega[k] = w
     valid[k] = ok
+    chi[k] = rotation
 
 
 @range_safe
@@ -207,14 +214,19 @@ def kernels_to_particles(
     p: SphParams,
     use_images: int,
     h_large: float,
+    chi_k: wp.array(dtype=float),
+    with_weight: int,
     omega: wp.array(dtype=wp.vec3),
     direction: wp.array(dtype=wp.vec3),
+    weight: wp.array(dtype=float),
 ):
-    """Shepard interpolation of the valid kernels' vorticity and confinement direction to particle i (zero where none)."""
+    """Shepard interpolation of the valid kernels' vorticity and confinement direction to particle i (zero where none),
+    and (``with_weight``) of their rotation dominance chi into ``weight``."""
     i = wp.tid()
     xi = x[i]
     so = wp.vec3(0.0)
     sn = wp.vec3(0.0)
+    sc = float(0.0)
     sw = float(0.0)
     for s in range(image_count(use_images)):
         if image_active(s, xi, h_large, p):
@@ -223,20 +235,25 @@ def kernels_to_particles(
                 w = valid[k] * cubic_w(wp.length(q - centers[k]), h_large)
                 so += w * omega_k[k]
                 sn += w * direction_k[k]
+                if with_weight != 0:
+                    sc += w * chi_k[k]
                 sw += w
     if sw > 0.0:
         omega[i] = so / sw
         direction[i] = sn / sw
+        sc = sc / sw
     else:
         omega[i] = wp.vec3(0.0)
         direction[i] = wp.vec3(0.0)
+    if with_weight != 0:
+        weight[i] = sc
 
 
 class InstantKernels:
     """Instant kernels of one run: generation (per frame) and the large-scale vorticity (per step)."""
 
     def __init__(self, *, params: SphParams, model, settings, capacity: int, periodic: bool, device, block_dim: int = 256,
-                 launch: Launcher | None = None):
+                 launch: Launcher | None = None, numerical_viscosity: float = 0.0):
         self.params = params
         self.device = device
         self.block_dim = block_dim  # CUDA threads per block of the per-particle launches
@@ -246,6 +263,7 @@ class InstantKernels:
         self.min_distance = settings.kernel_spacing_factor * self.radius
         self.use_images = 1 if periodic else 0
         self.symmetric = 1 if settings.curl_form == "symmetric" else 0
+        self.numerical_viscosity = float(numerical_viscosity)
         lo, hi = np.asarray(model.domain_lo), np.asarray(model.domain_hi)
         cell = self.min_distance / np.sqrt(3.0)
         cells = np.prod(np.ceil((hi - lo) / cell))
@@ -266,6 +284,7 @@ class InstantKernels:
         self.sum_offset = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
         self.offset = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
         self.valid = wp.zeros(self.capacity, dtype=float, device=device)
+        self.chi = wp.zeros(self.capacity, dtype=float, device=device)
         self.count = 0
         self.generations = 0
 
@@ -280,11 +299,14 @@ class InstantKernels:
         self.grid.build(centers[: self.count], self.radius)
         self.launch(kernel_volumes, self.count, [self.grid.id, centers, self.params, self.use_images, self.radius, self.volume], block_dim=256)
 
-    def compute(self, x, vel, rho, n: int, omega_out, direction_out) -> None:
-        """Per step: u_L, rho_L from the particles, omega_L (Eq. 5), N_L, and both back to the particles."""
+    def compute(self, x, vel, rho, n: int, omega_out, direction_out, weight_out=None) -> None:
+        """Per step: u_L, rho_L from the particles, omega_L (Eq. 5), N_L, and both back to the particles (and the
+        kernels' rotation dominance into ``weight_out`` where given)."""
         if self.count == 0:
             omega_out.zero_()
             direction_out.zero_()
+            if weight_out is not None:
+                weight_out.zero_()
             return
         c = self.sampler.samples
         k = self.count
@@ -297,9 +319,12 @@ class InstantKernels:
                   device=self.device, block_dim=self.block_dim)
         launch = self.launch
         launch(kernel_average_finish, k, [self.sum_u, self.sum_rho, self.sum_w, self.sum_offset, p.rest_density, self.u, self.rho, self.offset], block_dim=256)
-        launch(kernel_vorticity, k, [self.grid.id, c, self.u, self.rho, self.offset, self.volume, p, im, r, self.symmetric, self.omega, self.valid], block_dim=256)
+        launch(kernel_vorticity, k, [self.grid.id, c, self.u, self.rho, self.offset, self.volume, p, im, r, self.symmetric, self.numerical_viscosity,
+                                     self.omega, self.valid, self.chi], block_dim=256)
         launch(kernel_direction, k, [self.grid.id, c, self.omega, self.valid, self.volume, p, im, r, self.direction], block_dim=256)
-        launch(kernels_to_particles, n, [self.grid.id, c, self.omega, self.direction, self.valid, x, p, im, r, omega_out, direction_out], block_dim=self.block_dim)
+        with_weight = 0 if weight_out is None else 1
+        launch(kernels_to_particles, n, [self.grid.id, c, self.omega, self.direction, self.valid, x, p, im, r, self.chi, with_weight, omega_out, direction_out,
+                                         weight_out if weight_out is not None else self.chi], block_dim=self.block_dim)
 
     def centers_numpy(self) -> np.ndarray:
         return self.sampler.samples.numpy()[: self.count].copy()

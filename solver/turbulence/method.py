@@ -28,9 +28,10 @@ from .vorticity import SCALES, apply_external_force, confine_walk, evolve_walk, 
 class _Scale:
     """Arrays of one vorticity scale: computed omega, the carried omega and Eq. 12's output buffer."""
 
-    def __init__(self, settings, capacity: int, device):
+    def __init__(self, settings, capacity: int, device, weighted: bool):
         self.settings = settings
         z = lambda: wp.zeros(capacity, dtype=wp.vec3, device=device)  # noqa: E731
+        self.weight = wp.zeros(capacity, dtype=float, device=device) if weighted else None  # chi of Eq. 6's force (confine = "vortex_cores")
         self.computed = z()
         self.carried = z()
         self.carried_next = z()  # committed into carried by the confinement walk, per particle (no host-side swap:
@@ -51,7 +52,8 @@ class TurbulenceMethod:
         self.model, self.params, self.state = model, params, state
         self.fluid, self.boundary, self.launch = fluid, boundary, launch
         dev, cap = state.device, state.capacity
-        self.scales: dict[str, _Scale] = {name: _Scale(getattr(cfg, name), cap, dev) for name in cfg.active_scales()}
+        self.cores = cfg.confine == "vortex_cores"
+        self.scales: dict[str, _Scale] = {name: _Scale(getattr(cfg, name), cap, dev, self.cores) for name in cfg.active_scales()}
         self.hermite_viscosity = cfg.hermite and model.viscosity > 0
         self.active = cfg.hermite or bool(self.scales)
         self.kernels = None
@@ -67,13 +69,13 @@ class TurbulenceMethod:
             from .instant_kernels import InstantKernels
 
             self.kernels = InstantKernels(params=params, model=model, settings=cfg.large, capacity=cap, periodic=periodic, device=dev,
-                                          block_dim=launch.block_dim, launch=launch)
+                                          block_dim=launch.block_dim, launch=launch, numerical_viscosity=cfg.numerical_viscosity)
             self.direction_large = wp.zeros(cap, dtype=wp.vec3, device=dev)
         self._scale_states = [self._scale_state(name) for name in SCALES]  # a scale that is off: an empty struct
         on = tuple(name in self.scales for name in SCALES)
-        self._walk_kernel = vorticity_walk(self.hermite_viscosity, "normal" in self.scales, "small" in self.scales)
+        self._walk_kernel = vorticity_walk(self.hermite_viscosity, "normal" in self.scales, "small" in self.scales, self.cores)
         self._evolve_kernel = evolve_walk(*on, model.viscosity > 0.0)
-        self._confine_kernel = confine_walk(*on)
+        self._confine_kernel = confine_walk(*on, self.cores)
 
     @staticmethod
     def bytes_per_particle(cfg) -> int:
@@ -82,7 +84,7 @@ class TurbulenceMethod:
             return 0
         per = 12  # f_ext
         for name in cfg.active_scales():
-            per += 36  # computed, carried, Eq. 12's output
+            per += 36 + (4 if cfg.confine == "vortex_cores" else 0)  # computed, carried, Eq. 12's output (and chi)
             per += {"small": 12 + 36, "large": 12}.get(name, 0)  # u' and tau; N_L
         return per
 
@@ -96,6 +98,8 @@ class TurbulenceMethod:
         st.source_rate = float(sc.settings.source_rate)
         st.attenuation = float(sc.settings.attenuation)
         st.strength = float(sc.settings.k * self.cfg.epsilon)
+        if sc.weight is not None:
+            st.weight = sc.weight
         return st
 
     # ------------------------------------------------------------------ passes
@@ -134,7 +138,8 @@ class TurbulenceMethod:
 
     def _large(self):
         s = self.state
-        self.kernels.compute(s.x, s.u, s.rho, s.count, self.scales["large"].computed, self.direction_large)
+        large = self.scales["large"]
+        self.kernels.compute(s.x, s.u, s.rho, s.count, large.computed, self.direction_large, large.weight)
 
     def _small_filter(self):
         s = self.state
@@ -152,7 +157,8 @@ class TurbulenceMethod:
             s.count,
             [s.x, s.u, s.rho, self.fluid.lists, b.x, b.psi, b.velocity, b.lists, self.params,
              self.tau if ssv else None, self.u_prime if ssv else None, self.accel_ext,
-             normal.computed if normal else None, self.scales["small"].computed if ssv else None],
+             normal.computed if normal else None, self.scales["small"].computed if ssv else None,
+             normal.weight if normal else None, self.scales["small"].weight if ssv else None, float(self.cfg.numerical_viscosity)],
         )
 
     def _evolve(self):

@@ -25,9 +25,9 @@ from ..kernels import sph_grad_w
 from ..model import SphParams
 from ..neighbors import NeighborList, pair_vector
 from ..passes import range_safe
-from .confinement import MIN_GRADIENT, confinement_force, eta_pair
+from .confinement import MIN_GRADIENT, confinement_force, confinement_weight, eta_pair
 from .evolution import ScaleState, evolved, laplacian_weight
-from .normal import corrected_curl, curl_pair, gradient_pair
+from .normal import corrected_gradient, curl_of_gradient, curl_pair, gradient_pair
 from .ssv import div_tau_pair, small_scale_vorticity
 
 SCALES = ("large", "normal", "small")
@@ -50,12 +50,14 @@ def apply_external_force(
 
 
 @functools.lru_cache(maxsize=None)
-def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
+def vorticity_walk(viscosity: bool, curl: bool, ssv: bool, cores: bool = False) -> wp.Kernel:
     """One walk of the fluid lists (and, for viscosity, the boundary lists) for the terms switched on.
 
     - ``viscosity``: forces.py's Laplacian on the Hermite u_t, fluid and wall terms: accel_ext = a^v;
     - ``curl``: omega_normal = curl(G L^-1) (Eq. 3 with the kernel-gradient correction, solver/turbulence/normal.py);
-    - ``ssv``: div tau (Eq. 13) and omega_small = |div tau| curl u' (Eq. 11), tau and u' from the SSV filter.
+    - ``ssv``: div tau (Eq. 13) and omega_small = |div tau| curl u' (Eq. 11), tau and u' from the SSV filter;
+    - ``cores``: each scale's confinement weight chi (solver/turbulence/confinement.py) from G L^-1 (normal) and
+      grad u' / M (small).
     """
 
     def walk(
@@ -73,6 +75,9 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
         accel_ext: wp.array(dtype=wp.vec3),
         omega_normal: wp.array(dtype=wp.vec3),
         omega_small: wp.array(dtype=wp.vec3),
+        weight_normal: wp.array(dtype=float),
+        weight_small: wp.array(dtype=float),
+        numerical_viscosity: float,
     ):
         i = wp.tid()
         xi = x[i]
@@ -84,6 +89,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
         moment = wp.mat33(0.0)
         div = wp.vec3(0.0)
         curl_up = wp.vec3(0.0)
+        grad_up = wp.mat33(0.0)
         ti = wp.mat33(0.0)
         upi = wp.vec3(0.0)
         if wp.static(ssv):
@@ -108,6 +114,8 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
                     vol = p.mass / rho[j]
                     div += div_tau_pair(ti, tau[j], vol, g)
                     curl_up += curl_pair(upi, u_prime[j], vol, g)
+                    if wp.static(cores):
+                        grad_up += gradient_pair(u_prime[j] - upi, vol, g)
             k += 1
         if wp.static(viscosity):
             if p.boundary_viscosity > 0.0:
@@ -121,9 +129,14 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool) -> wp.Kernel:
                     k += 1
             accel_ext[i] = visc
         if wp.static(curl):
-            omega_normal[i] = corrected_curl(grad_u, moment)
+            a = corrected_gradient(grad_u, moment)
+            omega_normal[i] = curl_of_gradient(a)
+            if wp.static(cores):
+                weight_normal[i] = confinement_weight(a, p, numerical_viscosity)
         if wp.static(ssv):
             omega_small[i] = small_scale_vorticity(div * p.gradient_scale, curl_up * p.gradient_scale)  # exact for linear fields on the rest lattice
+            if wp.static(cores):
+                weight_small[i] = confinement_weight(grad_up * p.gradient_scale, p, numerical_viscosity)
 
     return range_safe(wp.kernel(walk, module="unique"))
 
@@ -183,11 +196,20 @@ def evolve_walk(large: bool, normal: bool, small: bool, diffuse: bool) -> wp.Ker
     return range_safe(wp.kernel(walk, module="unique"))
 
 
+@wp.func
+def scale_weight(sc: ScaleState, i: int, cores: bool) -> float:
+    """chi_i of the scale under confine = "vortex_cores", else 1."""
+    w = float(1.0)
+    if cores:
+        w = sc.weight[i]
+    return w
+
+
 @functools.lru_cache(maxsize=None)
-def confine_walk(large: bool, normal: bool, small: bool) -> wp.Kernel:
+def confine_walk(large: bool, normal: bool, small: bool, cores: bool = False) -> wp.Kernel:
     """Eq. 6 for every scale, added in the order large, normal, small; commits carried <- carried_next.
 
-    a_i += k epsilon (N_i x w_i), N_i = eta_i / |eta_i|. The large scale's eta is interpolated from the
+    a_i += k epsilon (N_i x w_i), N_i = eta_i / |eta_i|; with ``cores`` times the scale's weight chi_i. The large scale's eta is interpolated from the
     instant kernels; the normal and small scales' from one walk, which reads only ``carried_next``, so
     each particle commits its own ``carried``.
     """
@@ -210,7 +232,7 @@ def confine_walk(large: bool, normal: bool, small: bool) -> wp.Kernel:
             nd = direction_large[i]
             ln = wp.length(nd)
             if ln > MIN_GRADIENT:
-                a = a + confinement_force(large_scale.strength, nd / ln, large_scale.carried_next[i])
+                a = a + confinement_force(large_scale.strength * scale_weight(large_scale, i, wp.static(cores)), nd / ln, large_scale.carried_next[i])
         wn = wp.vec3(0.0)
         ws = wp.vec3(0.0)
         mn = float(0.0)
@@ -239,11 +261,11 @@ def confine_walk(large: bool, normal: bool, small: bool) -> wp.Kernel:
             if wp.static(normal):
                 le = wp.length(eta_n)
                 if le > MIN_GRADIENT:
-                    a = a + confinement_force(normal_scale.strength, eta_n / le, wn)
+                    a = a + confinement_force(normal_scale.strength * scale_weight(normal_scale, i, wp.static(cores)), eta_n / le, wn)
             if wp.static(small):
                 le = wp.length(eta_s)
                 if le > MIN_GRADIENT:
-                    a = a + confinement_force(small_scale.strength, eta_s / le, ws)
+                    a = a + confinement_force(small_scale.strength * scale_weight(small_scale, i, wp.static(cores)), eta_s / le, ws)
         accel[i] = a
         if wp.static(large):
             large_scale.carried[i] = large_scale.carried_next[i]
