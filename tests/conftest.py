@@ -72,6 +72,7 @@ SLOW_SECONDS = {
     "tests/test_dfsph.py::test_constant_density_solve_holds_its_tolerance[0.0003]": 8,
     "tests/test_bench_accuracy.py::test_quick_run_writes_json_table_and_plots": 12,  # + the module's bench run
     "tests/test_bench_accuracy.py::test_poiseuille_start_up_matches_the_series_solution": 12,
+    "tests/test_bench_accuracy.py::test_poiseuille_with_the_full_method_stays_within_two_points_of_conventional": 30,
     "tests/test_cuda_build.py::test_module_compiles_for_sm90[turbsph.solver.turbulence.instant_kernels]": 12,
     "tests/test_cuda_build.py::test_module_compiles_for_sm90[turbsph.solver.pressure.dfsph]": 10,
     "tests/test_cli.py::test_existing_series_needs_overwrite": 10,

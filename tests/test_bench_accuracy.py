@@ -136,6 +136,23 @@ def test_poiseuille_start_up_matches_the_series_solution():
     assert (np.diff(half) > 0).all()  # rises monotonically from the wall to the centre
 
 
+METHOD = ["turbulence.hermite=true", "turbulence.epsilon=0.1", "turbulence.normal.k=1.0", "turbulence.small.k=0.05", "turbulence.large.k=0.5"]
+
+
+def test_poiseuille_with_the_full_method_stays_within_two_points_of_conventional():
+    """The dam break's method (Hermite u_t, all three scales, epsilon 0.1) on the 20-layer Poiseuille start-up: Eq. 6 on
+    vortex cores (the default) leaves a plane shear alone. Measured 2026-12-17 (CPU, docs/benchmarks/cpu/method_laminar.json):
+    L2 0.0019 against the conventional 0.0022. Target (method issue): within 2 points of conventional. Bounds:
+    0.001 < L2 < 0.0242, |centre speed error| < 0.02. Seen failing on purpose: ``turbulence.confine="everywhere"`` (Eq. 6
+    as the paper writes it: N x omega along the channel, L2 0.234, centre +17 %)."""
+    r = v.run_poiseuille(METHOD)
+    print({k: x for k, x in r.items() if not isinstance(x, list)})
+    assert r["particles"] == 600
+    assert 0.001 < r["l2_end"] < 0.0242
+    assert abs(r["umax_error_end"]) < 0.02
+    assert r["cross_flow"] < 0.01
+
+
 def test_bare_sph_viscosity_shear_moment_on_the_lattice():
     """Morris's operator (forces.py) before the solver divides by this moment, on the rest lattice for u_x = y^2: 0.992
     of nu for the cubic spline at H = 2d, 0.973 at H = 3d (the 0.01 H^2 softening), 0.922 for Wendland C2 at H = 2d;
