@@ -100,7 +100,11 @@ def continuity_density_rate(
     the pair, which the diffusion leaves alone (Fourtakas et al. 2019; Molteni & Colagrossi 2009 without it). The first
     two sums, the time derivative of the density summation at fixed psi_b, are scaled by p.gradient_scale = 1/M as
     WCSPH's pressure force is (solver/model.py), so the pair stays energy-consistent; the diffusion runs over fluid
-    pairs only.
+    pairs only. Away from walls (no wall neighbour) the fluid sum's kernel gradient is renormalised instead by A_i^-1,
+    A_i = -sum_j (m / rho_j) grad W_ij (x) x_ij (M I on the rest lattice), where det A_i > 0.3: the rate is then -rho div u
+    exactly for a linear velocity on any arrangement, so a solenoidal flow that strains the lattice adds no density (on
+    1/M the 3D vortex's carried density rose 2.9 % and held the lost kinetic energy as compression,
+    docs/benchmarks/cpu/tgv3d_density.json). Next to walls the scalar 1/M keeps the wall term's balance.
     """
     i = wp.tid()
     xi = x[i]
@@ -109,14 +113,27 @@ def continuity_density_rate(
     eps = 0.01 * p.support * p.support
     rate_i = float(0.0)
     diffusion = float(0.0)
+    # A_i = -sum_j V_j grad W_ij x_ij^T (M I on the rest lattice): with A_i^-1 in place of 1/M the rate is -rho div u
+    # exactly for a linear u on any arrangement, so a strained lattice under a solenoidal flow gains no density
+    ainv = wp.identity(n=3, dtype=float) * p.gradient_scale
+    a = wp.mat33(0.0)
     k = int(0)
     k_end = fluid.count[i]
     while k < k_end:
         j = fluid.index[i, k]
         if j != i:
             d = pair_vector(xi, x[j], p)
+            a -= (p.mass / rho[j]) * wp.outer(sph_grad_w(d, p.support, p.kernel), d)
+        k += 1
+    if bnd.count[i] == 0 and wp.abs(wp.determinant(a)) > 0.3:  # else (walls, thin splashes: a truncated support) the rest lattice's 1/M
+        ainv = wp.inverse(a)
+    k = int(0)
+    while k < k_end:
+        j = fluid.index[i, k]
+        if j != i:
+            d = pair_vector(xi, x[j], p)
             g = sph_grad_w(d, p.support, p.kernel)
-            rate_i += p.mass * wp.dot(vi - v[j], g)
+            rate_i += p.mass * wp.dot(vi - v[j], ainv * g)
             if cp.diffusion > 0.0:
                 rhoj = rho[j]
                 hydro = p.rest_density * (wp.pow(wp.max(1.0 - p.rest_density * wp.dot(p.gravity, d) / cp.stiffness, 1.0e-3), cp.inverse_exponent) - 1.0)
@@ -126,9 +143,9 @@ def continuity_density_rate(
     k_end = bnd.count[i]
     while k < k_end:
         b = bnd.index[i, k]
-        rate_i += bpsi[b] * wp.dot(vi, sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel))
+        rate_i += bpsi[b] * p.gradient_scale * wp.dot(vi, sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel))
         k += 1
-    rate[i] = rate_i * p.gradient_scale + 2.0 * cp.diffusion * diffusion
+    rate[i] = rate_i + 2.0 * cp.diffusion * diffusion
 
 
 @range_safe

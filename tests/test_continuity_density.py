@@ -2,9 +2,10 @@
 
 Known answers:
 - the start: rho from the Tait equation of rho0 g (H - y) gives back p = rho0 g (H - y) exactly at frame 0;
-- the rate without diffusion is 1/M times the time derivative of the density summation (walls included; M = 0.950 for
-  the default Wendland C2, 1.020 for the cubic spline: the rest lattice's gradient moment, which WCSPH's pressure force divides by too), checked against a central
-  difference of the summation along a smooth velocity field;
+- next to walls the rate without diffusion is 1/M times the time derivative of the density summation (walls included;
+  M = 0.950 for the default Wendland C2, 1.020 for the cubic spline: the rest lattice's gradient moment, which WCSPH's
+  pressure force divides by too), checked against a central difference of the summation along a smooth velocity field;
+  away from walls its kernel gradient is renormalised (A_i^-1), exact for linear velocities on a jittered lattice;
 - the diffusion with the hydrostatic correction (Fourtakas et al. 2019) leaves the hydrostatic density alone in the
   bulk, where Molteni & Colagrossi's form without it diffuses it away at O(delta h c0 rho0 g / c0^2 / d);
 - the still tank with water's viscosity stays at rest and hydrostatic for 0.3 s: measured 2.0 mm/s and 0.06 % (Wendland
@@ -118,7 +119,35 @@ def test_rate_is_the_time_derivative_of_the_summation():
     scale = np.abs(fd).mean()
     assert scale > 10.0  # the field does compress the lattice [kg/m^3/s]
     assert abs(sim.model.gradient_moment - 0.950) < 1e-3  # Wendland C2 at H = 2d (the cubic spline: 1.020)
-    assert np.abs(rate - sim.model.gradient_scale * fd).max() < 0.02 * scale
+    near_wall = sim.boundary.lists.count.numpy()[:n] > 0  # the rest lattice's 1/M there (a truncated support)
+    assert near_wall.sum() > 50
+    assert np.abs(rate - sim.model.gradient_scale * fd)[near_wall].max() < 0.02 * scale
+
+
+def test_rate_is_exact_for_linear_velocities_on_a_jittered_lattice():
+    """Away from walls the rate's kernel gradient is renormalised by A_i^-1, A_i = -sum_j V_j grad W_ij (x) x_ij (M I on the
+    rest lattice): with a uniform density the rate is -rho0 tr(G) exactly for u = G x on any arrangement, so a solenoidal
+    flow straining the lattice adds no density (the 3D vortex's carried density had risen 2.9 %, cpu/tgv3d_density.json).
+
+    Broken on purpose: the scalar 1/M in place of A^-1 (the tree before: the solenoidal field's rate up to 84 kg/m^3/s,
+    0.17 rho0 |G|, on this lattice: failed)."""
+    sim = tank()
+    s, n, d, rho0 = sim.state, sim.particle_count, sim.model.spacing, sim.model.rest_density
+    rng = np.random.default_rng(5)
+    x0 = s.x.numpy().astype(np.float64)
+    x0[:n] += rng.uniform(-0.15 * d, 0.15 * d, size=(n, 3))
+    s.x.assign(x0.astype(np.float32))
+    sim._neighbors()
+    rho = np.full(s.capacity, rho0, dtype=np.float32)
+    s.rho.assign(rho)
+    H = sim.model.support
+    interior = (sim.boundary.lists.count.numpy()[:n] == 0) & (x0[:n, 1] < 0.4 - 1.5 * H)  # no wall neighbour, below the free surface
+    assert interior.sum() > 20
+    for G in (np.array([[0.3, 0.5, 0.0], [-0.2, -0.3, 0.0], [0.1, 0.2, 0.0]]), np.diag([0.25, 0.25, 0.0])):  # no z dependence: z is periodic
+        rate = _rate(sim, x0[:n] @ G.T, 0.0)
+        expected = -rho0 * np.trace(G)
+        print("tr G", np.trace(G), "rate", rate[interior].min(), rate[interior].max(), "expected", expected)
+        assert np.abs(rate[interior] - expected).max() < 1e-3 * rho0 * np.abs(G).max()
 
 
 def test_diffusion_keeps_the_hydrostatic_density():
