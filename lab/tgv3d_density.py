@@ -16,10 +16,12 @@ import time
 from pathlib import Path
 
 from turbsph.pipelines import validation as v
+from turbsph.solver.health import SimulationError
 
 REPO = Path(__file__).resolve().parents[1]
 VARIANTS = {
     "default (continuity density, delta-SPH, Wendland C2)": [],
+    "continuity, rate_gradient = lattice (1/M)": ['solver.wcsph.rate_gradient="lattice"'],
     "continuity, no density diffusion": ["solver.wcsph.density_diffusion=0.0"],
     "continuity, no shifting": ["solver.particle_shifting=0.0"],
     "continuity, CFL 0.2": ["solver.cfl=0.2"],
@@ -39,8 +41,13 @@ def main() -> None:
     rows = []
     for name, overrides in VARIANTS.items():
         t0 = time.perf_counter()
-        r = v.run_taylor_green_3d(v.taylor_green_3d_overrides(args.n) + overrides, t_end=3.0)
-        rows.append({"variant": name, "overrides": overrides, "n": args.n, "wall_seconds": time.perf_counter() - t0,
+        try:
+            r = v.run_taylor_green_3d(v.taylor_green_3d_overrides(args.n) + overrides, t_end=3.0)
+        except SimulationError as e:  # an unstable variant is a result
+            rows.append({"variant": name, "overrides": overrides, "n": args.n, "status": "unstable", "message": str(e)})
+            print(f"{name:55} unstable: {e}", flush=True)
+            continue
+        rows.append({"variant": name, "overrides": overrides, "n": args.n, "status": "ok", "wall_seconds": time.perf_counter() - t0,
                      **{k: r[k] for k in ("energy_error_mean", "energy_error_end", "dissipation_ratio", "times", "energy") if k in r}})
         print(f"{name:55} mean |E/E_DNS - 1| {100 * r['energy_error_mean']:5.1f} %  E(3)/E_DNS - 1 {100 * r['energy_error_end']:+6.1f} %", flush=True)
     Path(args.out).write_text(json.dumps({"case": f"taylor_green_3d.toml at {args.n}^3, t <= 3", "commit": commit, "machine": platform.platform(),

@@ -75,6 +75,7 @@ class ContinuityParams:
     """The continuity equation's density diffusion (delta-SPH, Fourtakas et al. 2019)."""
 
     diffusion: float  # delta h c0 [m^2/s], h = H / 2; 0 = no diffusion
+    renormalise: int  # 1: the fluid sum's kernel gradient by A_i^-1 away from walls (solver.wcsph.rate_gradient = "renormalised"); 0: 1/M
     stiffness: float  # C_B = rho0 c0^2 / gamma of the Tait equation [Pa]
     inverse_exponent: float  # 1 / gamma
 
@@ -105,6 +106,7 @@ def continuity_density_rate(
     exactly for a linear velocity on any arrangement, so a solenoidal flow that strains the lattice adds no density (on
     1/M the 3D vortex's carried density rose 2.9 % and held the lost kinetic energy as compression,
     docs/benchmarks/cpu/tgv3d_density.json). Next to walls the scalar 1/M keeps the wall term's balance.
+    ``solver.wcsph.rate_gradient = "lattice"`` (cp.renormalise = 0) keeps 1/M everywhere.
     """
     i = wp.tid()
     xi = x[i]
@@ -116,24 +118,28 @@ def continuity_density_rate(
     # A_i = -sum_j V_j grad W_ij x_ij^T (M I on the rest lattice): with A_i^-1 in place of 1/M the rate is -rho div u
     # exactly for a linear u on any arrangement, so a strained lattice under a solenoidal flow gains no density
     ainv = wp.identity(n=3, dtype=float) * p.gradient_scale
-    a = wp.mat33(0.0)
     k = int(0)
     k_end = fluid.count[i]
-    while k < k_end:
-        j = fluid.index[i, k]
-        if j != i:
-            d = pair_vector(xi, x[j], p)
-            a -= (p.mass / rho[j]) * wp.outer(sph_grad_w(d, p.support, p.kernel), d)
-        k += 1
-    if bnd.count[i] == 0 and wp.abs(wp.determinant(a)) > 0.3:  # else (walls, thin splashes: a truncated support) the rest lattice's 1/M
-        ainv = wp.inverse(a)
+    if cp.renormalise != 0:
+        a = wp.mat33(0.0)
+        while k < k_end:
+            j = fluid.index[i, k]
+            if j != i:
+                d = pair_vector(xi, x[j], p)
+                a -= (p.mass / rho[j]) * wp.outer(sph_grad_w(d, p.support, p.kernel), d)
+            k += 1
+        if bnd.count[i] == 0 and wp.abs(wp.determinant(a)) > 0.3:  # else (walls, thin splashes: a truncated support) the rest lattice's 1/M
+            ainv = wp.inverse(a)
     k = int(0)
     while k < k_end:
         j = fluid.index[i, k]
         if j != i:
             d = pair_vector(xi, x[j], p)
             g = sph_grad_w(d, p.support, p.kernel)
-            rate_i += p.mass * wp.dot(vi - v[j], ainv * g)
+            if cp.renormalise != 0:
+                rate_i += p.mass * wp.dot(vi - v[j], ainv * g)
+            else:
+                rate_i += p.mass * wp.dot(vi - v[j], g)
             if cp.diffusion > 0.0:
                 rhoj = rho[j]
                 hydro = p.rest_density * (wp.pow(wp.max(1.0 - p.rest_density * wp.dot(p.gravity, d) / cp.stiffness, 1.0e-3), cp.inverse_exponent) - 1.0)
@@ -143,8 +149,13 @@ def continuity_density_rate(
     k_end = bnd.count[i]
     while k < k_end:
         b = bnd.index[i, k]
-        rate_i += bpsi[b] * p.gradient_scale * wp.dot(vi, sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel))
+        if cp.renormalise != 0:
+            rate_i += bpsi[b] * p.gradient_scale * wp.dot(vi, sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel))
+        else:
+            rate_i += bpsi[b] * wp.dot(vi, sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel))
         k += 1
+    if cp.renormalise == 0:
+        rate_i = rate_i * p.gradient_scale
     rate[i] = rate_i + 2.0 * cp.diffusion * diffusion
 
 

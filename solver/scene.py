@@ -195,6 +195,10 @@ class WCSPHSettings:
         default="continuity",
         metadata=_doc("continuity: the density carried by the continuity equation from a hydrostatic start (Tait), with density diffusion; summation: rho = sum m W, recomputed every step (deficient at free surfaces, no diffusion)"),
     )
+    rate_gradient: Literal["renormalised", "lattice"] = field(
+        default="renormalised",
+        metadata=_doc("with density = continuity: renormalised divides the rate's kernel gradient by each particle's moment A_i = -sum V_j grad W_ij (x) x_ij away from walls (exact for linear velocities on any arrangement; a solenoidal flow adds no density), lattice by the rest lattice's scalar M everywhere (docs/method.md)"),
+    )
     density_diffusion: Optional[float] = field(
         default=None,
         metadata=_doc("delta of the delta-SPH density diffusion with the hydrostatic correction of Fourtakas et al. (2019), delta h c0 sum 2 (rho_ji - rho_ji^H) ...; default 0.1 with density = continuity; 0 = off; 0..1; only with density = continuity"),

@@ -81,7 +81,7 @@ def test_frame_zero_pressure_is_hydrostatic():
     assert np.abs(p - expected).max() < 1e-3 * sim.model.rest_density * G * top
 
 
-def _rate(sim, v, diffusion: float, stiffness: float | None = None) -> np.ndarray:
+def _rate(sim, v, diffusion: float, stiffness: float | None = None, renormalise: int = 1) -> np.ndarray:
     s, b, n = sim.state, sim.boundary, sim.particle_count
     vel = np.zeros((s.capacity, 3), dtype=np.float32)
     vel[:n] = v
@@ -89,6 +89,7 @@ def _rate(sim, v, diffusion: float, stiffness: float | None = None) -> np.ndarra
     cp.diffusion = diffusion
     cp.stiffness = sim.pressure.tait.stiffness if stiffness is None else stiffness
     cp.inverse_exponent = 1.0 / 7.0
+    cp.renormalise = renormalise
     rate = wp.zeros(s.capacity, dtype=float, device=s.device)
     sim.launch(continuity_density_rate, n, [s.x, wp.array(vel, dtype=wp.vec3, device=s.device), s.rho, sim.fluid_nb.lists, b.x, b.psi,
                                             b.lists, sim.params, cp, rate])
@@ -130,7 +131,7 @@ def test_rate_is_exact_for_linear_velocities_on_a_jittered_lattice():
     flow straining the lattice adds no density (the 3D vortex's carried density had risen 2.9 %, cpu/tgv3d_density.json).
 
     Broken on purpose: the scalar 1/M in place of A^-1 (the tree before: the solenoidal field's rate up to 84 kg/m^3/s,
-    0.17 rho0 |G|, on this lattice: failed)."""
+    0.17 rho0 |G|, on this lattice: failed; ``rate_gradient = "lattice"`` is that form, checked to stay inexact here)."""
     sim = tank()
     s, n, d, rho0 = sim.state, sim.particle_count, sim.model.spacing, sim.model.rest_density
     rng = np.random.default_rng(5)
@@ -143,11 +144,14 @@ def test_rate_is_exact_for_linear_velocities_on_a_jittered_lattice():
     H = sim.model.support
     interior = (sim.boundary.lists.count.numpy()[:n] == 0) & (x0[:n, 1] < 0.4 - 1.5 * H)  # no wall neighbour, below the free surface
     assert interior.sum() > 20
-    for G in (np.array([[0.3, 0.5, 0.0], [-0.2, -0.3, 0.0], [0.1, 0.2, 0.0]]), np.diag([0.25, 0.25, 0.0])):  # no z dependence: z is periodic
+    solenoidal = np.array([[0.3, 0.5, 0.0], [-0.2, -0.3, 0.0], [0.1, 0.2, 0.0]])  # no z dependence: z is periodic
+    for G in (solenoidal, np.diag([0.25, 0.25, 0.0])):
         rate = _rate(sim, x0[:n] @ G.T, 0.0)
         expected = -rho0 * np.trace(G)
         print("tr G", np.trace(G), "rate", rate[interior].min(), rate[interior].max(), "expected", expected)
         assert np.abs(rate[interior] - expected).max() < 1e-3 * rho0 * np.abs(G).max()
+    lattice = _rate(sim, x0[:n] @ solenoidal.T, 0.0, renormalise=0)  # rate_gradient = "lattice": 1/M, not exact here
+    assert np.abs(lattice[interior]).max() > 0.05 * rho0 * np.abs(solenoidal).max()
 
 
 def test_diffusion_keeps_the_hydrostatic_density():

@@ -75,6 +75,7 @@ class WCSPHSolver:
             cp.diffusion = ws.diffusion * 0.5 * model.support * self.sound_speed  # delta h c0, h = H / 2
             cp.stiffness = self.tait.stiffness
             cp.inverse_exponent = 1.0 / ws.exponent
+            cp.renormalise = 1 if ws.rate_gradient == "renormalised" else 0
             self.density_rate = wp.zeros(state.capacity, dtype=float, device=state.device)
         self.gravity = scene.gravity
         self.spacing = model.spacing
