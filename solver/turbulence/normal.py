@@ -52,9 +52,3 @@ def corrected_gradient(gradient: wp.mat33, moment: wp.mat33) -> wp.mat33:
     if well_conditioned(moment):
         a = gradient * wp.inverse(moment)
     return a
-
-
-@wp.func
-def corrected_curl(gradient: wp.mat33, moment: wp.mat33) -> wp.vec3:
-    """curl(G L^-1): exact for linear velocity fields where L is well conditioned; curl(G) elsewhere."""
-    return curl_of_gradient(corrected_gradient(gradient, moment))
