@@ -115,29 +115,20 @@ def continuity_density_rate(
     eps = 0.01 * p.support * p.support
     rate_i = float(0.0)
     diffusion = float(0.0)
-    # A_i = -sum_j V_j grad W_ij x_ij^T (M I on the rest lattice): with A_i^-1 in place of 1/M the rate is -rho div u
-    # exactly for a linear u on any arrangement, so a strained lattice under a solenoidal flow gains no density
-    ainv = wp.identity(n=3, dtype=float) * p.gradient_scale
+    # renormalised: A_i = -sum_j V_j grad W_ij x_ij^T (M I on the rest lattice) and B_i = sum_j m grad W_ij (v_i - v_j)^T in
+    # the same walk; the fluid sum is then tr(A_i^-1 B_i) = sum_j m (v_i - v_j) . A_i^-1 grad W_ij
+    a = wp.mat33(0.0)
+    bmat = wp.mat33(0.0)
     k = int(0)
     k_end = fluid.count[i]
-    if cp.renormalise != 0:
-        a = wp.mat33(0.0)
-        while k < k_end:
-            j = fluid.index[i, k]
-            if j != i:
-                d = pair_vector(xi, x[j], p)
-                a -= (p.mass / rho[j]) * wp.outer(sph_grad_w(d, p.support, p.kernel), d)
-            k += 1
-        if bnd.count[i] == 0 and wp.abs(wp.determinant(a)) > 0.3:  # else (walls, thin splashes: a truncated support) the rest lattice's 1/M
-            ainv = wp.inverse(a)
-    k = int(0)
     while k < k_end:
         j = fluid.index[i, k]
         if j != i:
             d = pair_vector(xi, x[j], p)
             g = sph_grad_w(d, p.support, p.kernel)
             if cp.renormalise != 0:
-                rate_i += p.mass * wp.dot(vi - v[j], ainv * g)
+                a -= (p.mass / rho[j]) * wp.outer(g, d)
+                bmat += p.mass * wp.outer(g, vi - v[j])
             else:
                 rate_i += p.mass * wp.dot(vi - v[j], g)
             if cp.diffusion > 0.0:
@@ -145,6 +136,11 @@ def continuity_density_rate(
                 hydro = p.rest_density * (wp.pow(wp.max(1.0 - p.rest_density * wp.dot(p.gravity, d) / cp.stiffness, 1.0e-3), cp.inverse_exponent) - 1.0)
                 diffusion += (rhoj - rhoi - hydro) * (-wp.dot(d, g)) / (wp.dot(d, d) + eps) * (p.mass / rhoj)
         k += 1
+    if cp.renormalise != 0:
+        ainv = wp.identity(n=3, dtype=float) * p.gradient_scale
+        if bnd.count[i] == 0 and wp.abs(wp.determinant(a)) > 0.3:  # else (walls, thin splashes: a truncated support) the rest lattice's 1/M
+            ainv = wp.inverse(a)
+        rate_i = wp.trace(ainv * bmat)
     k = int(0)
     k_end = bnd.count[i]
     while k < k_end:
