@@ -175,9 +175,9 @@ def _assert_same(a, b):
             assert np.array_equal(fa.point_data[name], fb.point_data[name]), f"frame {fa.index}: {name} differs"
 
 
-@pytest.mark.parametrize("overrides", [METHOD, ["solver.method=wcsph"]], ids=["pcisph+method", "wcsph"])
-def test_threaded_frames_are_bitwise_the_serial_frames(monkeypatch, overrides):
-    _assert_same(_frames(monkeypatch, 1, overrides), _frames(monkeypatch, 2, overrides))
+@pytest.mark.parametrize("overrides, frames", [(METHOD, 3), (["solver.method=wcsph"], 2)], ids=["pcisph+method", "wcsph"])
+def test_threaded_frames_are_bitwise_the_serial_frames(monkeypatch, overrides, frames):
+    _assert_same(_frames(monkeypatch, 1, overrides, frames=frames), _frames(monkeypatch, 2, overrides, frames=frames))
 
 
 def test_threaded_graph_frames_equal_threaded_host_loop_frames(monkeypatch):

@@ -26,10 +26,11 @@ def _run(overrides, graph, frames=4):
     return sim, sim.reset_stats(), sim.frame()
 
 
-@pytest.mark.parametrize("overrides", [[], METHOD, ["solver.method=wcsph"]], ids=["pcisph", "pcisph+method", "wcsph"])
-def test_graph_frames_equal_host_loop_frames(overrides):
-    host_sim, host_stats, host = _run(overrides, graph=False)
-    graph_sim, graph_stats, graph = _run(overrides, graph=True)
+@pytest.mark.parametrize("overrides, frames", [([], 4), (METHOD, 4), (["solver.method=wcsph"], 2)], ids=["pcisph", "pcisph+method", "wcsph"])
+def test_graph_frames_equal_host_loop_frames(overrides, frames):
+    """Two frames of WCSPH are about 240 steps (its step is a tenth of PCISPH's)."""
+    host_sim, host_stats, host = _run(overrides, graph=False, frames=frames)
+    graph_sim, graph_stats, graph = _run(overrides, graph=True, frames=frames)
     assert graph_sim.use_graph and not host_sim.use_graph
     assert graph_sim.time == host_sim.time
     if EXACT:

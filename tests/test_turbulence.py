@@ -1,5 +1,7 @@
 """The paper's turbulence terms: operators against known answers, switches, and stable runs."""
 
+import functools
+
 import numpy as np
 import pytest
 import warp as wp
@@ -111,6 +113,12 @@ def _run(overrides, frames=4):
     return sim, sim.frame()
 
 
+@functools.lru_cache(maxsize=2)
+def _plain_frame(frames):
+    """quick.toml's plain run to that frame (run once per test process)."""
+    return _run([], frames=frames)[1]
+
+
 def test_all_terms_off_is_the_plain_step(tmp_path):
     """The dam break (full method) with the conventional overrides against the same scene with no turbulence
     table at all: the same passes, no array of the method, bitwise the same frames.
@@ -151,8 +159,10 @@ def test_all_terms_off_is_the_plain_step(tmp_path):
     ],
 )
 def test_each_term_runs_stably_and_writes_its_field(overrides, fields):
-    sim_plain, f_plain = _run([])
-    sim, f = _run(overrides)
+    """Four frames of quick.toml (two under WCSPH, whose step is a tenth of PCISPH's) against the plain run's energy."""
+    frames = 2 if "solver.method=wcsph" in overrides else 4
+    f_plain = _plain_frame(frames)
+    sim, f = _run(overrides, frames=frames)
     names = [n for n, _ in sim.passes]
     for field in fields:
         assert field in f.point_data and f"{field}_magnitude" in f.point_data

@@ -9,17 +9,18 @@ import pytest
 import validation_cases as vc
 
 
-@pytest.mark.parametrize("method, bin_bound, slope_bound, speed_bound", [("wcsph", 0.005, 0.005, 0.01), ("pcisph", 0.01, 0.01, 0.15),
-                                                                             ("dfsph", 0.015, 0.01, 0.15)])
-def test_hydrostatic_pressure(method, bin_bound, slope_bound, speed_bound):
-    """The sample tank (water's viscosity), 1.5 s. Measured 2026-12-17: largest layer error 0.034 % WCSPH (continuity
-    density) / 0.23 % PCISPH / 0.79 % DFSPH of rho0 g H, slope error 0.026 % / 0.11 % / 0.15 %, largest speed 5.0 / 95 /
-    88 mm/s (PCISPH's and DFSPH's still water is not settled: the accurate-core issue). Seen failing on purpose: the pressure force's 1/M left out under
+@pytest.mark.parametrize("method, frames, bin_bound, slope_bound, speed_bound", [("wcsph", 10, 0.005, 0.005, 0.01), ("pcisph", 15, 0.01, 0.01, 0.15),
+                                                                                     ("dfsph", 15, 0.015, 0.01, 0.15)])
+def test_hydrostatic_pressure(method, frames, bin_bound, slope_bound, speed_bound):
+    """The sample tank (water's viscosity), 1.0 s under WCSPH (its 3,510 steps are most of this test's time), 1.5 s under
+    PCISPH and DFSPH. Measured 2026-12-17: largest layer error 0.018 % WCSPH (continuity density, 1.0 s) / 0.23 % PCISPH /
+    0.79 % DFSPH of rho0 g H, slope error 0.027 % / 0.11 % / 0.15 %, largest speed 4.9 / 95 / 88 mm/s (PCISPH's and
+    DFSPH's still water is not settled: the accurate-core issue; DFSPH's layer error swings, 2.5 % at 1.0 s). Seen failing on purpose: the pressure force's 1/M left out under
     PCISPH (largest layer error 5.0 %, slope 5.4 %: the lattice's gradient moment M = 0.950); ``particles.kernel=cubic_spline``
-    (WCSPH: the lattice rearranges: 3.5 % layer, 3.6 % slope, 170 mm/s); ``boundary.pressure=akinci`` under DFSPH (2.9 %
-    layer, 2.1 % slope, 307 mm/s); ``solver.wcsph.density=summation`` (WCSPH: 5.7 % layer,
-    6.2 % slope, 131 mm/s with the cubic spline)."""
-    r = vc.run_hydrostatic(method, ["output.frames=15"])
+    (WCSPH at 1.0 s: the lattice rearranges: 4.3 % layer, 4.3 % slope, 150 mm/s); ``boundary.pressure=akinci`` under DFSPH
+    (2.9 % layer, 2.1 % slope, 307 mm/s); ``solver.wcsph.density=summation`` (WCSPH at 1.0 s: 5.1 % layer, 2.1 % slope,
+    377 mm/s, a particle out of the tank)."""
+    r = vc.run_hydrostatic(method, [f"output.frames={frames}"])
     print(method, r)
     assert r["inside"], "a particle left the tank"
     assert r["ids_kept"] and r["particles"] == 2400

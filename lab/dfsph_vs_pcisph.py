@@ -1,0 +1,99 @@
+"""DFSPH against PCISPH on the shipped dam break: wall time to 1 s simulated at the same mean compression (CPU).
+
+    python lab/dfsph_vs_pcisph.py docs/benchmarks/cpu/dfsph_vs_pcisph.json [--sim-time 1.0] [--cases NAME,...]
+
+The 24,000-particle dam break of sample_scenes/dam_break.toml, conventional (Hermite and every scale off), on this
+machine's CPU with every core (range launches). Each case is a set of scene overrides; PCISPH at its defaults is the
+reference. For every frame the density field the solver summed at its last step gives the mean compression
+mean_i max(rho_i / rho0 - 1, 0) over the fluid and the peak rho / rho0; the table reports their means and maxima over
+the frames, wall and CPU seconds, steps, mean step and iterations per step. The issue's comparison is the wall time of
+a DFSPH case whose mean compression is at or below PCISPH's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from turbsph.solver.scene import load_scene
+from turbsph.solver.simulation import Simulation
+
+REPO = Path(__file__).resolve().parents[1]
+CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
+CASES = {
+    "pcisph": ["solver.method=pcisph"],
+    "dfsph_tol1e-2_cfl0.4": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.01", "solver.dfsph.max_divergence_error=0.01"],
+    "dfsph_tol1e-2_cfl0.6": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.01", "solver.dfsph.max_divergence_error=0.01",
+                             "solver.cfl=0.6"],
+    "dfsph_tol1e-2_cfl0.8": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.01", "solver.dfsph.max_divergence_error=0.01",
+                             "solver.cfl=0.8"],
+    "dfsph_tol5e-3_cfl0.8": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.005", "solver.dfsph.max_divergence_error=0.005",
+                             "solver.cfl=0.8"],
+    "dfsph_default_cfl0.4": ["solver.method=dfsph"],
+}
+
+
+def run_case(name: str, sim_time: float) -> dict:
+    scene = load_scene(REPO / "sample_scenes" / "dam_break.toml", [*CONVENTIONAL, *CASES[name]])
+    frames = max(1, round(sim_time * scene.output.frame_rate))
+    sim = Simulation(scene, device="cpu")
+    rho0 = sim.model.rest_density
+    mean_compression, peak = [], []
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    status = "ok"
+    try:
+        for _ in range(frames):
+            sim.advance_frame()
+            rho = sim.frame().point_data["density"] / rho0
+            mean_compression.append(float(np.maximum(rho - 1.0, 0.0).mean()))
+            peak.append(float(rho.max()))
+    except Exception as exc:  # an unstable run: keep what it measured
+        status = f"stopped: {str(exc).splitlines()[0]}"
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    speed = sim.frame().point_data["speed"]
+    steps = max(sim.stats.steps, 1)
+    return {
+        "case": name, "overrides": CASES[name], "status": status, "particles": sim.particle_count, "frames": len(peak),
+        "sim_time_s": float(sim.time), "steps": sim.step_count, "mean_dt_ms": 1e3 * float(sim.time) / max(sim.step_count, 1),
+        "iterations_per_step": sim.stats.pressure_iterations / steps, "wall_s": wall, "cpu_s": cpu,
+        "wall_s_per_sim_s": wall / max(float(sim.time), 1e-9),
+        "mean_compression": float(np.mean(mean_compression)) if mean_compression else None,
+        "max_mean_compression": float(np.max(mean_compression)) if mean_compression else None,
+        "peak_density_ratio": float(np.max(peak)) if peak else None,
+        "final_max_speed": float(speed.max()),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out")
+    ap.add_argument("--sim-time", type=float, default=1.0)
+    ap.add_argument("--cases", default=",".join(CASES))
+    args = ap.parse_args()
+    rows = []
+    for name in args.cases.split(","):
+        row = run_case(name, args.sim_time)
+        rows.append(row)
+        print(f"{name:24s} {row['status']:8.8s} t={row['sim_time_s']:.3f} steps={row['steps']:5d} dt={row['mean_dt_ms']:.3f} ms "
+              f"it/step={row['iterations_per_step']:.2f} wall={row['wall_s']:.1f} s cpu={row['cpu_s']:.1f} s "
+              f"compression={row['mean_compression']:.5f} peak={row['peak_density_ratio']:.4f} vmax={row['final_max_speed']:.2f}", flush=True)
+    ref = next((r for r in rows if r["case"] == "pcisph"), None)
+    if ref:
+        for r in rows:
+            r["wall_ratio_to_pcisph"] = r["wall_s_per_sim_s"] / ref["wall_s_per_sim_s"]
+    record = {"command": "python lab/dfsph_vs_pcisph.py " + " ".join(sys.argv[1:]), "date": time.strftime("%Y-%m-%d %H:%M"),
+              "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "python": platform.python_version()},
+              "scene": "sample_scenes/dam_break.toml, conventional", "rows": rows}
+    Path(args.out).write_text(json.dumps(record, indent=1))
+    print("ratio of wall s per simulated s to PCISPH's:", {r["case"]: round(r.get("wall_ratio_to_pcisph", float("nan")), 3) for r in rows})
+
+
+if __name__ == "__main__":
+    main()
