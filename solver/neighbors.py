@@ -41,16 +41,16 @@ def default_layout(device) -> str:
     return "slot-major" if wp.get_device(device).is_cuda else "particle-major"
 
 
-def allocate_index(n: int, max_count: int, layout: str, device) -> wp.array:
-    """An (n, max_count) int32 index array in ``layout`` (a transposed view for slot-major).
+def allocate_index(n: int, max_count: int, layout: str, device, dtype=wp.int32) -> wp.array:
+    """An (n, max_count) index array (or per-slot values of ``dtype``) in ``layout`` (a transposed view for slot-major).
 
     Two-dimensional, so n x max_count may exceed 2^31 entries' worth of flat int32 offsets
     (Warp computes a 2-D element's byte offset in 64 bits).
     """
     if layout == "particle-major":
-        return wp.zeros((n, max_count), dtype=wp.int32, device=device)
+        return wp.zeros((n, max_count), dtype=dtype, device=device)
     if layout == "slot-major":
-        return wp.zeros((max_count, n), dtype=wp.int32, device=device).transpose()
+        return wp.zeros((max_count, n), dtype=dtype, device=device).transpose()
     raise ValueError(f"neighbour-list layout must be one of {LAYOUTS}, not {layout!r}")
 
 

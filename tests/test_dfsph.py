@@ -4,7 +4,7 @@ host loop computes, and it runs the paper's method on top as the other solvers d
 Broken on purpose: the Jacobi update's kappa step without the factor alpha (the three tolerance tests
 failed). Not caught here: the divergence residual's units (the dam break's start-of-step divergence is
 almost nil after a converged density solve). DFSPH's wall pressure in the density solve is guarded by the sample-tank
-test (tests/test_validation.py: with ``boundary.pressure = "akinci"`` its layer error is 2.9 %, bounded at 1.5 %).
+test (tests/test_validation.py: with ``boundary.pressure = "akinci"`` its layer error is 6.0 %, bounded at 2 %).
 """
 
 from __future__ import annotations
@@ -83,3 +83,42 @@ def test_graph_frames_equal_host_loop_frames(overrides):
     assert np.array_equal(host.positions, graph.positions)
     for key in host.point_data:
         assert np.array_equal(host.point_data[key], graph.point_data[key]), key
+
+
+def test_the_cached_pair_gradients_and_alpha_are_their_definitions():
+    """The step's cached V_j grad W_ij (0 in the self slot), V_b grad W_ib and their wall sum, and alpha_i =
+    M / (sum_j |V_j grad W_ij|^2 + |sum_j V_j grad W_ij + sum_b V_b grad W_ib|^2), against numpy from the positions and
+    the lists, at every particle of a dam break under way (walls, a free surface, a disordered arrangement). Broken on
+    purpose: the walls' sum left out of alpha (failed: alpha 0.35x its definition at the first particle, on the floor,
+    where the lattice walls' sum cancels the fluid's), and the wall loop stopping one slot early (failed: the last
+    cached wall slot stale, 2.42 against 0.166). Not caught: V_b = V instead of psi_b / rho0, the same here (the domain
+    walls' psi_b is m)."""
+    from turbsph.solver.kernels import sph_grad_w_np
+
+    sim = Simulation(load_scene(SCENES / "quick.toml", [*DFSPH, "turbulence.hermite=false"]), device=DEVICE)
+    sim.advance_frame()
+    sim._neighbors()
+    sim._density()
+    sim.pressure.compute_factor()
+    n, m, b = sim.particle_count, sim.model, sim.boundary
+    x, bx, psi = sim.state.x.numpy()[:n], b.x.numpy(), b.psi.numpy()
+    fc, fi = sim.fluid_nb.lists.count.numpy()[:n], sim.fluid_nb.lists.index.numpy()
+    bc, bi = b.lists.count.numpy()[:n], b.lists.index.numpy()
+    gf, gb, gs = sim.pressure.grad_fluid.numpy(), sim.pressure.grad_boundary.numpy(), sim.pressure.grad_boundary_sum.numpy()
+    alpha = sim.pressure.factor.numpy()[:n]
+    vol = m.mass / m.rest_density
+    near_wall = 0
+    for i in range(n):
+        js, bs = fi[i, : fc[i]], bi[i, : bc[i]]
+        want_f = vol * sph_grad_w_np(x[i] - x[js], m.support, m.kernel)
+        want_f[js == i] = 0.0
+        want_b = (psi[bs] / m.rest_density)[:, None] * sph_grad_w_np(x[i] - bx[bs], m.support, m.kernel)
+        scale = np.abs(want_f).max()
+        np.testing.assert_allclose(gf[i, : fc[i]], want_f, rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose(gb[i, : bc[i]], want_b, rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose(gs[i], want_b.sum(axis=0), rtol=0, atol=1e-5 * scale)
+        total = want_f.sum(axis=0) + want_b.sum(axis=0)
+        want_alpha = 1.0 / (((want_f**2).sum() + total @ total) * m.gradient_scale)
+        assert abs(alpha[i] - want_alpha) <= 1e-4 * want_alpha, (i, alpha[i], want_alpha)
+        near_wall += bc[i] > 0
+    assert near_wall > 0.2 * n  # the walls' terms are exercised

@@ -35,6 +35,10 @@ solve stops from min_iterations on once the mean of -r is below the scene's tole
 fraction of rho0; divergence: a fraction of rho0 per step). Warm start (2017, Section 3.3, as
 SPlisHSPlasH's TimeStepDFSPH): the previous step's kappa dt^k, halved, where the particle is compressed.
 The pressure written to the frames is p = kappa rho^2 / rho0 of the density solve.
+
+The positions hold still from the factor to the end of the density solve, so :func:`pair_gradients` stores
+V_j grad W_ij and V_b grad W_ib per neighbour slot (and the walls' sum) once per step, and every later walk reads them
+(2 x 12 bytes per list slot; on this project's CPU the DFSPH step ran 1.2-1.4x faster, docs/performance.md).
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ import warp as wp
 
 from ..kernels import sph_grad_w
 from ..model import SphParams
-from ..neighbors import NeighborList, pair_vector
+from ..neighbors import NeighborList, allocate_index, pair_vector
 from ..passes import range_safe
 from .pcisph import PCISPHSolver, add_arrays, pcisph_loop_continue, pcisph_loop_start
 
@@ -55,35 +59,65 @@ JACOBI_RELAXATION = wp.constant(0.5)  # SPlisHSPlasH's relaxation of the Jacobi 
 
 @range_safe
 @wp.kernel
-def dfsph_factor(
+def pair_gradients(
     x: wp.array(dtype=wp.vec3),
     fluid: NeighborList,
     bx: wp.array(dtype=wp.vec3),
     bpsi: wp.array(dtype=float),
     bnd: NeighborList,
     p: SphParams,
-    factor: wp.array(dtype=float),
+    grad_fluid: wp.array2d(dtype=wp.vec3),
+    grad_boundary: wp.array2d(dtype=wp.vec3),
+    grad_boundary_sum: wp.array(dtype=wp.vec3),
 ):
-    """alpha_i = M / (sum_j |V_j grad W_ij|^2 + |sum_j V_j grad W_ij + sum_b V_b grad W_ib|^2) (0 for a lone particle)."""
+    """The step's V_j grad W_ij (0 for j = i) and V_b grad W_ib = (psi_b / rho0) grad W_ib, in the neighbour lists' slots,
+    and sum_b V_b grad W_ib: the positions hold still through both solves, so every walk of the step reads them instead
+    of recomputing them (the walls are at rest, so a wall term that carries no wall pressure needs only the sum)."""
     i = wp.tid()
     xi = x[i]
     vol = p.mass / p.rest_density
-    grad_sum = wp.vec3(0.0)
-    sq_sum = float(0.0)
     k = int(0)
     k_end = fluid.count[i]
     while k < k_end:
         j = fluid.index[i, k]
+        g = wp.vec3(0.0)
         if j != i:
             g = vol * sph_grad_w(pair_vector(xi, x[j], p), p.support, p.kernel)
-            grad_sum += g
-            sq_sum += wp.dot(g, g)
+        grad_fluid[i, k] = g
         k += 1
+    gb = wp.vec3(0.0)
     k = int(0)
     k_end = bnd.count[i]
     while k < k_end:
         b = bnd.index[i, k]
-        grad_sum += (bpsi[b] / p.rest_density) * sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel)
+        g = (bpsi[b] / p.rest_density) * sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel)
+        grad_boundary[i, k] = g
+        gb += g
+        k += 1
+    grad_boundary_sum[i] = gb
+
+
+@range_safe
+@wp.kernel
+def dfsph_factor(
+    fluid: NeighborList,
+    bnd: NeighborList,
+    grad_fluid: wp.array2d(dtype=wp.vec3),
+    grad_boundary: wp.array2d(dtype=wp.vec3),
+    grad_boundary_sum: wp.array(dtype=wp.vec3),
+    p: SphParams,
+    factor: wp.array(dtype=float),
+):
+    """alpha_i = M / (sum_j |V_j grad W_ij|^2 + |sum_j V_j grad W_ij + sum_b V_b grad W_ib|^2) (0 for a lone particle)."""
+    i = wp.tid()
+    grad_sum = grad_boundary_sum[i]
+    sq_sum = float(0.0)
+    k = int(0)
+    k_end = fluid.count[i]
+    while k < k_end:
+        g = grad_fluid[i, k]
+        grad_sum += g
+        sq_sum += wp.dot(g, g)
         k += 1
     s = (sq_sum + wp.dot(grad_sum, grad_sum)) * p.gradient_scale  # the pressure acceleration carries 1/M
     f = float(0.0)
@@ -93,37 +127,28 @@ def dfsph_factor(
 
 
 @wp.func
-def density_rate(i: int, xi: wp.vec3, vi: wp.vec3, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), fluid: NeighborList,
-                 bx: wp.array(dtype=wp.vec3), bpsi: wp.array(dtype=float), bnd: NeighborList, p: SphParams) -> float:
-    """D_i = sum_j V_j (v_i - v_j) . grad W_ij + sum_b V_b v_i . grad W_ib (the walls are at rest)."""
-    vol = p.mass / p.rest_density
+def density_rate(i: int, vi: wp.vec3, v: wp.array(dtype=wp.vec3), fluid: NeighborList, grad_fluid: wp.array2d(dtype=wp.vec3),
+                 grad_boundary_sum: wp.array(dtype=wp.vec3)) -> float:
+    """D_i = sum_j V_j (v_i - v_j) . grad W_ij + sum_b V_b v_i . grad W_ib (the walls are at rest), on the step's
+    cached V grad W (:func:`pair_gradients`; the self slot holds 0)."""
     d = float(0.0)
     k = int(0)
     k_end = fluid.count[i]
     while k < k_end:
-        j = fluid.index[i, k]
-        if j != i:
-            d += vol * wp.dot(vi - v[j], sph_grad_w(pair_vector(xi, x[j], p), p.support, p.kernel))
+        d += wp.dot(vi - v[fluid.index[i, k]], grad_fluid[i, k])
         k += 1
-    k = int(0)
-    k_end = bnd.count[i]
-    while k < k_end:
-        b = bnd.index[i, k]
-        d += (bpsi[b] / p.rest_density) * wp.dot(vi, sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel))
-        k += 1
-    return d
+    return d + wp.dot(vi, grad_boundary_sum[i])
 
 
 @range_safe
 @wp.kernel
 def divergence_source(
-    x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     fluid: NeighborList,
-    bx: wp.array(dtype=wp.vec3),
-    bpsi: wp.array(dtype=float),
     bnd: NeighborList,
-    p: SphParams,
+    grad_fluid: wp.array2d(dtype=wp.vec3),
+    grad_boundary: wp.array2d(dtype=wp.vec3),
+    grad_boundary_sum: wp.array(dtype=wp.vec3),
     dt: wp.array(dtype=float),
     stored: wp.array(dtype=float),
     rate: wp.array(dtype=float),
@@ -131,7 +156,7 @@ def divergence_source(
 ):
     """rate_i = max(D_i, 0) (0 where the particle has too few neighbours); kappa^v warm-started from ``stored`` (kappa dt)."""
     i = wp.tid()
-    d = wp.max(density_rate(i, x[i], v[i], x, v, fluid, bx, bpsi, bnd, p), 0.0)
+    d = wp.max(density_rate(i, v[i], v, fluid, grad_fluid, grad_boundary_sum), 0.0)
     if fluid.count[i] + bnd.count[i] < MIN_NEIGHBORS_FOR_DIVERGENCE:
         d = 0.0
     rate[i] = d
@@ -144,12 +169,12 @@ def divergence_source(
 @range_safe
 @wp.kernel
 def density_source(
-    x: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
     fluid: NeighborList,
-    bx: wp.array(dtype=wp.vec3),
-    bpsi: wp.array(dtype=float),
     bnd: NeighborList,
+    grad_fluid: wp.array2d(dtype=wp.vec3),
+    grad_boundary: wp.array2d(dtype=wp.vec3),
+    grad_boundary_sum: wp.array(dtype=wp.vec3),
     p: SphParams,
     dt: wp.array(dtype=float),
     stored: wp.array(dtype=float),
@@ -160,7 +185,7 @@ def density_source(
     """rho_adv = rho_hat + dt D(v*) with v* = u_{t-1/2} + dt a_np (:func:`predict_velocity`); kappa warm-started."""
     i = wp.tid()
     h = dt[0]
-    adv = rho[i] / p.rest_density + h * density_rate(i, x[i], v_star[i], x, v_star, fluid, bx, bpsi, bnd, p)
+    adv = rho[i] / p.rest_density + h * density_rate(i, v_star[i], v_star, fluid, grad_fluid, grad_boundary_sum)
     rho_adv[i] = adv
     k = float(0.0)
     if adv > 1.0:
@@ -178,12 +203,12 @@ def predict_velocity(v_half: wp.array(dtype=wp.vec3), accel_np: wp.array(dtype=w
 @range_safe
 @wp.kernel
 def kappa_acceleration(
-    x: wp.array(dtype=wp.vec3),
     kappa: wp.array(dtype=float),
     fluid: NeighborList,
-    bx: wp.array(dtype=wp.vec3),
-    bpsi: wp.array(dtype=float),
     bnd: NeighborList,
+    grad_fluid: wp.array2d(dtype=wp.vec3),
+    grad_boundary: wp.array2d(dtype=wp.vec3),
+    grad_boundary_sum: wp.array(dtype=wp.vec3),
     p: SphParams,
     rho: wp.array(dtype=float),
     bpressure: wp.array(dtype=float),
@@ -193,39 +218,35 @@ def kappa_acceleration(
     """a_i = -(1/M) [sum_j V_j (kappa_i + kappa_j) grad W_ij + sum_b V_b (kappa_i + kappa_b) grad W_ib], kappa_b = rho0 p_b / rho_i^2
     where ``wall_pressure`` (else 0: Akinci's term)."""
     i = wp.tid()
-    xi = x[i]
     ki = kappa[i]
     wall_scale = float(0.0)
     if wall_pressure != 0:
         wall_scale = p.rest_density / (rho[i] * rho[i])
-    vol = p.mass / p.rest_density
     a = wp.vec3(0.0)
     k = int(0)
     k_end = fluid.count[i]
-    while k < k_end:
-        j = fluid.index[i, k]
-        if j != i:
-            a -= (vol * (ki + kappa[j]) * p.gradient_scale) * sph_grad_w(pair_vector(xi, x[j], p), p.support, p.kernel)
+    while k < k_end:  # the self slot's cached gradient is 0
+        a -= (ki + kappa[fluid.index[i, k]]) * grad_fluid[i, k]
         k += 1
-    k = int(0)
-    k_end = bnd.count[i]
-    while k < k_end:
-        b = bnd.index[i, k]
-        a -= (bpsi[b] / p.rest_density * (ki + wall_scale * bpressure[b]) * p.gradient_scale) * sph_grad_w(pair_vector(xi, bx[b], p), p.support, p.kernel)
-        k += 1
-    accel[i] = a
+    a -= ki * grad_boundary_sum[i]
+    if wall_pressure != 0:
+        k = int(0)
+        k_end = bnd.count[i]
+        while k < k_end:
+            a -= (wall_scale * bpressure[bnd.index[i, k]]) * grad_boundary[i, k]
+            k += 1
+    accel[i] = p.gradient_scale * a
 
 
 @range_safe
 @wp.kernel
 def jacobi_update(
-    x: wp.array(dtype=wp.vec3),
     accel: wp.array(dtype=wp.vec3),
     fluid: NeighborList,
-    bx: wp.array(dtype=wp.vec3),
-    bpsi: wp.array(dtype=float),
     bnd: NeighborList,
-    p: SphParams,
+    grad_fluid: wp.array2d(dtype=wp.vec3),
+    grad_boundary: wp.array2d(dtype=wp.vec3),
+    grad_boundary_sum: wp.array(dtype=wp.vec3),
     source: wp.array(dtype=float),
     density_solve: int,
     factor: wp.array(dtype=float),
@@ -245,7 +266,7 @@ def jacobi_update(
     if density_solve != 0:
         scale = h * h
         s = 1.0 - source[i]
-    change = scale * density_rate(i, x[i], accel[i], x, accel, fluid, bx, bpsi, bnd, p)
+    change = scale * density_rate(i, accel[i], accel, fluid, grad_fluid, grad_boundary_sum)
     full = s - change
     if density_solve == 0:
         if fluid.count[i] + bnd.count[i] < MIN_NEIGHBORS_FOR_DIVERGENCE:
@@ -311,13 +332,20 @@ class DFSPHSolver:
         self.stored_density, self.stored_divergence = z1(), z1()
         self.accel_np, self.accel_p, self.v_star = z3(), z3(), z3()
         self.error_stats = wp.zeros(2, dtype=float, device=dev)
+        # the step's V grad W per neighbour slot (pair_gradients), in the lists' own shape and layout
+        self.grad_fluid = allocate_index(n, fluid.lists.max_count, fluid.layout, dev, wp.vec3)
+        self.grad_boundary = allocate_index(n, boundary.lists.max_count, boundary.search.layout, dev, wp.vec3)
+        self.grad_boundary_sum = z3()
         self.loops = {}
         self.last = (0, 0.0, 0.0)  # density solve: iterations, mean and peak residual
         self.last_divergence = (0, 0.0)
 
     @staticmethod
     def bytes_per_particle(scene) -> int:
-        return 6 * 4 + 3 * 12  # factor, kappa, source, residual, two warm starts; a_np, a_p, v*
+        """factor, kappa, source, residual, two warm starts; a_np, a_p, v*, the walls' sum; the cached V grad W of both lists' slots."""
+        from ..model import Model
+
+        return 6 * 4 + 4 * 12 + 2 * 12 * Model.from_scene(scene).neighbor_capacity
 
     def carried_arrays(self) -> dict:
         """The warm starts (kappa dt^2, kappa^v dt): carried between steps, permuted with the particles, checkpointed."""
@@ -353,12 +381,14 @@ class DFSPHSolver:
     # ------------------------------------------------------------------ passes
 
     def _args(self):
-        b = self.boundary
-        return [self.fluid.lists, b.x, b.psi, b.lists, self.params]
+        return [self.fluid.lists, self.boundary.lists, self.grad_fluid, self.grad_boundary, self.grad_boundary_sum]
 
     def compute_factor(self) -> None:
-        s = self.state
-        self.launch(dfsph_factor, s.count, [s.x, *self._args(), self.factor])
+        """The step's cached V grad W (the positions hold still through both solves), then alpha."""
+        s, b = self.state, self.boundary
+        self.launch(pair_gradients, s.count, [s.x, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.grad_fluid, self.grad_boundary,
+                                              self.grad_boundary_sum])
+        self.launch(dfsph_factor, s.count, [*self._args(), self.params, self.factor])
 
     forces_nonpressure = PCISPHSolver.forces_nonpressure  # a_np = g + viscosity, then max |a| (the same pass)
 
@@ -370,12 +400,12 @@ class DFSPHSolver:
         if wall:
             self.launch(kappa_to_pressure, n, [self.kappa, s.rho, self.model.rest_density, s.pressure])
             b.update_pressure(self.launch, s.x, s.rho, s.pressure, self.params, True)
-        self.launch(kappa_acceleration, n, [s.x, self.kappa, *self._args(), s.rho, b.pressure, wall, self.accel_p])
+        self.launch(kappa_acceleration, n, [self.kappa, *self._args(), self.params, s.rho, b.pressure, wall, self.accel_p])
 
     def _iteration(self, density_solve: int) -> None:
         s, n = self.state, self.state.count
         self._pressure_acceleration(density_solve)
-        self.launch(jacobi_update, n, [s.x, self.accel_p, *self._args(), self.source, density_solve, self.factor, s.dt, self.kappa, self.residual])
+        self.launch(jacobi_update, n, [self.accel_p, *self._args(), self.source, density_solve, self.factor, s.dt, self.kappa, self.residual])
         self.error_stats.zero_()
         self.reducer.compression_stats(self.residual, n, 1.0, self.error_stats)
 
@@ -407,7 +437,7 @@ class DFSPHSolver:
     def divergence_solve(self, device_loops: bool = False) -> None:
         """Algorithm 2: make the starting velocity divergence-free at the new positions; u_{t-1/2} += dt a^v."""
         s, n = self.state, self.state.count
-        self.launch(divergence_source, n, [s.x, s.v_half, *self._args(), s.dt, self.stored_divergence, self.source, self.kappa])
+        self.launch(divergence_source, n, [s.v_half, *self._args(), s.dt, self.stored_divergence, self.source, self.kappa])
         result = self._solve(0, self.cfg.max_divergence_error, device_loops)
         self._pressure_acceleration(0)
         self.launch(add_velocity, n, [s.v_half, self.accel_p, s.dt])
@@ -419,7 +449,7 @@ class DFSPHSolver:
         """Algorithm 3: kappa such that the predicted density is rho0 where compressed; a_t = a_np + a^p."""
         s, n = self.state, self.state.count
         self.launch(predict_velocity, n, [s.v_half, self.accel_np, s.dt, self.v_star])
-        self.launch(density_source, n, [s.x, s.rho, *self._args(), s.dt, self.stored_density, self.v_star, self.source, self.kappa])
+        self.launch(density_source, n, [s.rho, *self._args(), self.params, s.dt, self.stored_density, self.v_star, self.source, self.kappa])
         result = self._solve(1, self.cfg.max_density_error, device_loops)
         self._pressure_acceleration(1)
         self.launch(add_arrays, n, [self.accel_np, self.accel_p, s.accel])
