@@ -36,6 +36,12 @@ CASES = {
                              "solver.cfl=0.8"],
     "dfsph_tol5e-3_cfl0.8": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.005", "solver.dfsph.max_divergence_error=0.005",
                              "solver.cfl=0.8"],
+    "dfsph_tol2e-3_cfl0.8": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.002", "solver.dfsph.max_divergence_error=0.002",
+                             "solver.cfl=0.8"],
+    "dfsph_tol3e-3_cfl0.8": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.003", "solver.dfsph.max_divergence_error=0.003",
+                             "solver.cfl=0.8"],
+    "dfsph_tol1e-2_cfl0.5": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.01", "solver.dfsph.max_divergence_error=0.01",
+                             "solver.cfl=0.5"],
     "dfsph_default_cfl0.4": ["solver.method=dfsph"],
 }
 
@@ -60,7 +66,7 @@ def run_case(name: str, sim_time: float) -> dict:
     speed = sim.frame().point_data["speed"]
     steps = max(sim.stats.steps, 1)
     return {
-        "case": name, "overrides": CASES[name], "status": status, "particles": sim.particle_count, "frames": len(peak),
+        "case": name, "tree": str(REPO), "overrides": CASES[name], "status": status, "particles": sim.particle_count, "frames": len(peak),
         "sim_time_s": float(sim.time), "steps": sim.step_count, "mean_dt_ms": 1e3 * float(sim.time) / max(sim.step_count, 1),
         "iterations_per_step": sim.stats.pressure_iterations / steps, "wall_s": wall, "cpu_s": cpu,
         "wall_s_per_sim_s": wall / max(float(sim.time), 1e-9),
@@ -75,7 +81,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out")
     ap.add_argument("--sim-time", type=float, default=1.0)
-    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated, run in this order (a name may repeat)")
     args = ap.parse_args()
     rows = []
     for name in args.cases.split(","):
@@ -84,15 +90,15 @@ def main() -> None:
         print(f"{name:24s} {row['status']:8.8s} t={row['sim_time_s']:.3f} steps={row['steps']:5d} dt={row['mean_dt_ms']:.3f} ms "
               f"it/step={row['iterations_per_step']:.2f} wall={row['wall_s']:.1f} s cpu={row['cpu_s']:.1f} s "
               f"compression={row['mean_compression']:.5f} peak={row['peak_density_ratio']:.4f} vmax={row['final_max_speed']:.2f}", flush=True)
-    ref = next((r for r in rows if r["case"] == "pcisph"), None)
-    if ref:
-        for r in rows:
-            r["wall_ratio_to_pcisph"] = r["wall_s_per_sim_s"] / ref["wall_s_per_sim_s"]
+    for k, r in enumerate(rows):  # against the PCISPH run next to it in time (this VM drifts by 20 % within an hour)
+        refs = [q for q in rows[:k][::-1] + rows[k + 1:] if q["case"] == "pcisph"]
+        if refs and r["case"] != "pcisph":
+            r["wall_ratio_to_pcisph"] = r["wall_s_per_sim_s"] / refs[0]["wall_s_per_sim_s"]
     record = {"command": "python lab/dfsph_vs_pcisph.py " + " ".join(sys.argv[1:]), "date": time.strftime("%Y-%m-%d %H:%M"),
               "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "python": platform.python_version()},
               "scene": "sample_scenes/dam_break.toml, conventional", "rows": rows}
     Path(args.out).write_text(json.dumps(record, indent=1))
-    print("ratio of wall s per simulated s to PCISPH's:", {r["case"]: round(r.get("wall_ratio_to_pcisph", float("nan")), 3) for r in rows})
+    print("wall s per simulated s over the nearest PCISPH run's:", [(r["case"], round(r["wall_ratio_to_pcisph"], 3)) for r in rows if "wall_ratio_to_pcisph" in r])
 
 
 if __name__ == "__main__":

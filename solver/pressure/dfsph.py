@@ -38,7 +38,7 @@ The pressure written to the frames is p = kappa rho^2 / rho0 of the density solv
 
 The positions hold still from the factor to the end of the density solve, so :func:`pair_gradients` stores
 V_j grad W_ij and V_b grad W_ib per neighbour slot (and the walls' sum) once per step, and every later walk reads them
-(2 x 12 bytes per list slot; on this project's CPU the DFSPH step ran 1.2-1.4x faster, docs/performance.md).
+(2 x 12 bytes per list slot; on this project's CPU the DFSPH step ran 1.35-1.50x faster, docs/performance.md).
 """
 
 from __future__ import annotations
