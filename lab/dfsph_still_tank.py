@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from still_tank import hydrostatic_bulk  # lab/ is on the path of a script run from it
 from turbsph.solver.scene import load_scene
 from turbsph.solver.simulation import Simulation
 
@@ -37,11 +38,10 @@ def run(name: str) -> dict:
         sim.advance_frame()
         f = sim.frame()
         y, p = f.positions[:, 1], f.point_data["pressure"]
-        top = np.sort(y)[-len(y) // 20:].mean() + 0.5 * d
-        bulk = (y > 2 * d) & (y < top - 2 * d)
+        bulk, _, error = hydrostatic_bulk(f, d, rho0, g)
         frames.append({
             "t": sim.time, "mean_speed_mm_s": 1e3 * float(f.point_data["speed"].mean()),
-            "bulk_pressure_error": float(np.abs(p[bulk] - rho0 * g * (top - y[bulk])).mean() / (rho0 * g * top)),
+            "bulk_pressure_error": error,
             "slope_error": float(np.polyfit(y[bulk], p[bulk], 1)[0] / (-rho0 * g) - 1.0),
             "mean_density_excess": float(f.point_data["density"].mean() / rho0 - 1.0),
             "iterations_per_step": sim.stats.pressure_iterations / max(sim.stats.steps, 1),

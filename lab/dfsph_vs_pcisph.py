@@ -27,21 +27,18 @@ from turbsph.solver.simulation import Simulation
 
 REPO = Path(__file__).resolve().parents[1]
 CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
+
+
+def dfsph(tolerance: float, cfl: float = 0.4) -> list[str]:
+    """DFSPH with both tolerances at ``tolerance`` (a fraction of rho0) and the scene's CFL unless another is given."""
+    return ["solver.method=dfsph", f"solver.dfsph.max_density_error={tolerance:g}", f"solver.dfsph.max_divergence_error={tolerance:g}",
+            *([f"solver.cfl={cfl:g}"] if cfl != 0.4 else [])]
+
+
 CASES = {
     "pcisph": ["solver.method=pcisph"],
-    "dfsph_tol1e-2_cfl0.4": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.01", "solver.dfsph.max_divergence_error=0.01"],
-    "dfsph_tol1e-2_cfl0.6": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.01", "solver.dfsph.max_divergence_error=0.01",
-                             "solver.cfl=0.6"],
-    "dfsph_tol1e-2_cfl0.8": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.01", "solver.dfsph.max_divergence_error=0.01",
-                             "solver.cfl=0.8"],
-    "dfsph_tol5e-3_cfl0.8": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.005", "solver.dfsph.max_divergence_error=0.005",
-                             "solver.cfl=0.8"],
-    "dfsph_tol2e-3_cfl0.8": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.002", "solver.dfsph.max_divergence_error=0.002",
-                             "solver.cfl=0.8"],
-    "dfsph_tol3e-3_cfl0.8": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.003", "solver.dfsph.max_divergence_error=0.003",
-                             "solver.cfl=0.8"],
-    "dfsph_tol1e-2_cfl0.5": ["solver.method=dfsph", "solver.dfsph.max_density_error=0.01", "solver.dfsph.max_divergence_error=0.01",
-                             "solver.cfl=0.5"],
+    **{f"dfsph_tol{tol}_cfl{cfl}": dfsph(float(tol), cfl)
+       for tol, cfl in [("1e-2", 0.4), ("1e-2", 0.6), ("1e-2", 0.8), ("5e-3", 0.8), ("2e-3", 0.8), ("3e-3", 0.8), ("1e-2", 0.5)]},
     "dfsph_default_cfl0.4": ["solver.method=dfsph"],
 }
 

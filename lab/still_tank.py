@@ -25,6 +25,15 @@ REPO = Path(__file__).resolve().parents[1]
 WATER = ["fluid.viscosity=1e-6", "boundary.viscosity=1e-6", "output.frames=20", "output.frame_rate=10"]
 
 
+def hydrostatic_bulk(frame, d: float, rho0: float, g: float) -> tuple:
+    """(bulk mask, free-surface height H, mean |p - rho0 g (H - y)| over the bulk / (rho0 g H)) of a tank frame: H is the
+    top 5 % of the particles' heights plus d/2; the bulk lies from 2d above the floor to 2d below H."""
+    y, p = frame.positions[:, 1], frame.point_data["pressure"]
+    top = np.sort(y)[-max(1, len(y) // 20):].mean() + 0.5 * d
+    bulk = (y > 2 * d) & (y < top - 2 * d)
+    return bulk, top, float(np.abs(p[bulk] - rho0 * g * (top - y[bulk])).mean() / (rho0 * g * top))
+
+
 def run(method: str, overrides: list[str]) -> dict:
     scene = load_scene(REPO / "sample_scenes" / "hydrostatic.toml", [f"solver.method={method}", *WATER, *overrides])
     sim = Simulation(scene, device="cpu")
@@ -33,10 +42,8 @@ def run(method: str, overrides: list[str]) -> dict:
     for _ in range(scene.output.frames):
         sim.advance_frame()
         f = sim.frame()
-        y, p, speed = f.positions[:, 1], f.point_data["pressure"], f.point_data["speed"]
-        top = np.sort(y)[-max(1, len(y) // 20):].mean() + 0.5 * d
-        bulk = (y > 2 * d) & (y < top - 2 * d)
-        error = float(np.abs(p[bulk] - rho0 * g * (top - y[bulk])).mean() / (rho0 * g * top))
+        speed = f.point_data["speed"]
+        error = hydrostatic_bulk(f, d, rho0, g)[2]
         rows.append({"time": f.time, "mean_speed": float(speed.mean()), "max_speed": float(speed.max()), "pressure_error": error})
     return {"solver": method, "overrides": overrides, "particles": sim.particle_count, "spacing": d, "wall_seconds": time.perf_counter() - t0,
             "steps": sim.step_count, "frames": rows}

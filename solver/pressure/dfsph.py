@@ -46,7 +46,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..kernels import sph_grad_w
-from ..model import SphParams
+from ..model import SphParams, list_capacity
 from ..neighbors import NeighborList, allocate_index, pair_vector
 from ..passes import range_safe
 from .pcisph import PCISPHSolver, add_arrays, pcisph_loop_continue, pcisph_loop_start
@@ -343,9 +343,7 @@ class DFSPHSolver:
     @staticmethod
     def bytes_per_particle(scene) -> int:
         """factor, kappa, source, residual, two warm starts; a_np, a_p, v*, the walls' sum; the cached V grad W of both lists' slots."""
-        from ..model import Model
-
-        return 6 * 4 + 4 * 12 + 2 * 12 * Model.from_scene(scene).neighbor_capacity
+        return 6 * 4 + 4 * 12 + 2 * 12 * list_capacity(scene.particles.support_factor)  # Model.neighbor_capacity, from the scene
 
     def carried_arrays(self) -> dict:
         """The warm starts (kappa dt^2, kappa^v dt): carried between steps, permuted with the particles, checkpointed."""
