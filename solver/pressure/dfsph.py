@@ -57,6 +57,18 @@ WARM_START_SCALE = wp.constant(0.5)  # the previous step's kappa, halved (a full
 JACOBI_RELAXATION = wp.constant(0.5)  # SPlisHSPlasH's relaxation of the Jacobi step
 
 
+@wp.struct
+class CachedPairs:
+    """A particle's neighbour lists and the step's V grad W in their slots (:func:`pair_gradients`), as every DFSPH walk
+    after the factor reads them."""
+
+    fluid: NeighborList
+    bnd: NeighborList
+    grad_fluid: wp.array2d(dtype=wp.vec3)  # V_j grad W_ij per fluid slot (0 in the self slot)
+    grad_boundary: wp.array2d(dtype=wp.vec3)  # V_b grad W_ib per boundary slot
+    grad_boundary_sum: wp.array(dtype=wp.vec3)  # sum_b V_b grad W_ib
+
+
 @range_safe
 @wp.kernel
 def pair_gradients(
@@ -100,22 +112,18 @@ def pair_gradients(
 @range_safe
 @wp.kernel
 def dfsph_factor(
-    fluid: NeighborList,
-    bnd: NeighborList,
-    grad_fluid: wp.array2d(dtype=wp.vec3),
-    grad_boundary: wp.array2d(dtype=wp.vec3),
-    grad_boundary_sum: wp.array(dtype=wp.vec3),
+    pairs: CachedPairs,
     p: SphParams,
     factor: wp.array(dtype=float),
 ):
     """alpha_i = M / (sum_j |V_j grad W_ij|^2 + |sum_j V_j grad W_ij + sum_b V_b grad W_ib|^2) (0 for a lone particle)."""
     i = wp.tid()
-    grad_sum = grad_boundary_sum[i]
+    grad_sum = pairs.grad_boundary_sum[i]
     sq_sum = float(0.0)
     k = int(0)
-    k_end = fluid.count[i]
+    k_end = pairs.fluid.count[i]
     while k < k_end:
-        g = grad_fluid[i, k]
+        g = pairs.grad_fluid[i, k]
         grad_sum += g
         sq_sum += wp.dot(g, g)
         k += 1
@@ -127,28 +135,23 @@ def dfsph_factor(
 
 
 @wp.func
-def density_rate(i: int, vi: wp.vec3, v: wp.array(dtype=wp.vec3), fluid: NeighborList, grad_fluid: wp.array2d(dtype=wp.vec3),
-                 grad_boundary_sum: wp.array(dtype=wp.vec3)) -> float:
+def density_rate(i: int, vi: wp.vec3, v: wp.array(dtype=wp.vec3), pairs: CachedPairs) -> float:
     """D_i = sum_j V_j (v_i - v_j) . grad W_ij + sum_b V_b v_i . grad W_ib (the walls are at rest), on the step's
     cached V grad W (:func:`pair_gradients`; the self slot holds 0)."""
     d = float(0.0)
     k = int(0)
-    k_end = fluid.count[i]
+    k_end = pairs.fluid.count[i]
     while k < k_end:
-        d += wp.dot(vi - v[fluid.index[i, k]], grad_fluid[i, k])
+        d += wp.dot(vi - v[pairs.fluid.index[i, k]], pairs.grad_fluid[i, k])
         k += 1
-    return d + wp.dot(vi, grad_boundary_sum[i])
+    return d + wp.dot(vi, pairs.grad_boundary_sum[i])
 
 
 @range_safe
 @wp.kernel
 def divergence_source(
     v: wp.array(dtype=wp.vec3),
-    fluid: NeighborList,
-    bnd: NeighborList,
-    grad_fluid: wp.array2d(dtype=wp.vec3),
-    grad_boundary: wp.array2d(dtype=wp.vec3),
-    grad_boundary_sum: wp.array(dtype=wp.vec3),
+    pairs: CachedPairs,
     dt: wp.array(dtype=float),
     stored: wp.array(dtype=float),
     rate: wp.array(dtype=float),
@@ -156,8 +159,8 @@ def divergence_source(
 ):
     """rate_i = max(D_i, 0) (0 where the particle has too few neighbours); kappa^v warm-started from ``stored`` (kappa dt)."""
     i = wp.tid()
-    d = wp.max(density_rate(i, v[i], v, fluid, grad_fluid, grad_boundary_sum), 0.0)
-    if fluid.count[i] + bnd.count[i] < MIN_NEIGHBORS_FOR_DIVERGENCE:
+    d = wp.max(density_rate(i, v[i], v, pairs), 0.0)
+    if pairs.fluid.count[i] + pairs.bnd.count[i] < MIN_NEIGHBORS_FOR_DIVERGENCE:
         d = 0.0
     rate[i] = d
     kv = float(0.0)
@@ -170,11 +173,7 @@ def divergence_source(
 @wp.kernel
 def density_source(
     rho: wp.array(dtype=float),
-    fluid: NeighborList,
-    bnd: NeighborList,
-    grad_fluid: wp.array2d(dtype=wp.vec3),
-    grad_boundary: wp.array2d(dtype=wp.vec3),
-    grad_boundary_sum: wp.array(dtype=wp.vec3),
+    pairs: CachedPairs,
     p: SphParams,
     dt: wp.array(dtype=float),
     stored: wp.array(dtype=float),
@@ -185,7 +184,7 @@ def density_source(
     """rho_adv = rho_hat + dt D(v*) with v* = u_{t-1/2} + dt a_np (:func:`predict_velocity`); kappa warm-started."""
     i = wp.tid()
     h = dt[0]
-    adv = rho[i] / p.rest_density + h * density_rate(i, v_star[i], v_star, fluid, grad_fluid, grad_boundary_sum)
+    adv = rho[i] / p.rest_density + h * density_rate(i, v_star[i], v_star, pairs)
     rho_adv[i] = adv
     k = float(0.0)
     if adv > 1.0:
@@ -204,11 +203,7 @@ def predict_velocity(v_half: wp.array(dtype=wp.vec3), accel_np: wp.array(dtype=w
 @wp.kernel
 def kappa_acceleration(
     kappa: wp.array(dtype=float),
-    fluid: NeighborList,
-    bnd: NeighborList,
-    grad_fluid: wp.array2d(dtype=wp.vec3),
-    grad_boundary: wp.array2d(dtype=wp.vec3),
-    grad_boundary_sum: wp.array(dtype=wp.vec3),
+    pairs: CachedPairs,
     p: SphParams,
     rho: wp.array(dtype=float),
     bpressure: wp.array(dtype=float),
@@ -224,16 +219,16 @@ def kappa_acceleration(
         wall_scale = p.rest_density / (rho[i] * rho[i])
     a = wp.vec3(0.0)
     k = int(0)
-    k_end = fluid.count[i]
+    k_end = pairs.fluid.count[i]
     while k < k_end:  # the self slot's cached gradient is 0
-        a -= (ki + kappa[fluid.index[i, k]]) * grad_fluid[i, k]
+        a -= (ki + kappa[pairs.fluid.index[i, k]]) * pairs.grad_fluid[i, k]
         k += 1
-    a -= ki * grad_boundary_sum[i]
+    a -= ki * pairs.grad_boundary_sum[i]
     if wall_pressure != 0:
         k = int(0)
-        k_end = bnd.count[i]
+        k_end = pairs.bnd.count[i]
         while k < k_end:
-            a -= (wall_scale * bpressure[bnd.index[i, k]]) * grad_boundary[i, k]
+            a -= (wall_scale * bpressure[pairs.bnd.index[i, k]]) * pairs.grad_boundary[i, k]
             k += 1
     accel[i] = p.gradient_scale * a
 
@@ -242,11 +237,7 @@ def kappa_acceleration(
 @wp.kernel
 def jacobi_update(
     accel: wp.array(dtype=wp.vec3),
-    fluid: NeighborList,
-    bnd: NeighborList,
-    grad_fluid: wp.array2d(dtype=wp.vec3),
-    grad_boundary: wp.array2d(dtype=wp.vec3),
-    grad_boundary_sum: wp.array(dtype=wp.vec3),
+    pairs: CachedPairs,
     source: wp.array(dtype=float),
     density_solve: int,
     factor: wp.array(dtype=float),
@@ -266,10 +257,10 @@ def jacobi_update(
     if density_solve != 0:
         scale = h * h
         s = 1.0 - source[i]
-    change = scale * density_rate(i, accel[i], accel, fluid, grad_fluid, grad_boundary_sum)
+    change = scale * density_rate(i, accel[i], accel, pairs)
     full = s - change
     if density_solve == 0:
-        if fluid.count[i] + bnd.count[i] < MIN_NEIGHBORS_FOR_DIVERGENCE:
+        if pairs.fluid.count[i] + pairs.bnd.count[i] < MIN_NEIGHBORS_FOR_DIVERGENCE:
             full = 0.0
     r = wp.min(full, 0.0)
     kappa[i] = wp.max(kappa[i] - JACOBI_RELAXATION * full * factor[i] / scale, 0.0)
@@ -379,7 +370,11 @@ class DFSPHSolver:
     # ------------------------------------------------------------------ passes
 
     def _args(self):
-        return [self.fluid.lists, self.boundary.lists, self.grad_fluid, self.grad_boundary, self.grad_boundary_sum]
+        """The lists and the cached gradients as the walks read them (built per launch: the lists are the searches' own)."""
+        pairs = CachedPairs()
+        pairs.fluid, pairs.bnd = self.fluid.lists, self.boundary.lists
+        pairs.grad_fluid, pairs.grad_boundary, pairs.grad_boundary_sum = self.grad_fluid, self.grad_boundary, self.grad_boundary_sum
+        return [pairs]
 
     def compute_factor(self) -> None:
         """The step's cached V grad W (the positions hold still through both solves), then alpha."""
