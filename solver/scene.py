@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, Optional, Union
 
+import numpy as np
+
 Vec3 = tuple[float, float, float]
 Axis = Literal["x", "y", "z"]
 AXES = ("x", "y", "z")
@@ -274,7 +276,7 @@ class SolverSettings:
     max_dt: float = field(default=2.0e-3, metadata=_doc("largest time step [s]"))
     min_dt: float = field(default=1.0e-7, metadata=_doc("a step below this stops the run as unstable [s]"))
     particle_shifting: float = field(
-        default=0.0, metadata=_doc("particle-shifting coefficient (Lind et al. 2012), 0 = off; 0.01..0.1 for flows without a free surface")
+        default=0.0, metadata=_doc("particle-shifting coefficient (Lind et al. 2012), 0 = off; 0.01..0.1 for flows without a free surface (refused where the fluid blocks leave part of the domain empty or the scene has emitters)")
     )
     sort_every: int = field(
         default=1, metadata=_doc("reorder the particles by grid cell at the start of every n-th frame, for memory locality on the GPU; 0 = never")
@@ -540,6 +542,12 @@ class Scene:
             _check(L > 2.0 * H, "domain.periodic", f"periodic axis {ax} is {L} m long; it must exceed twice the kernel support ({2 * H} m)")
             n = L / d
             _check(abs(n - round(n)) < 1e-6 * max(1.0, n), "domain.periodic", f"periodic axis {ax} length {L} m must be a whole number of spacings ({d} m)")
+        if self.solver.particle_shifting > 0.0:
+            filled = _union_volume([(b.lo, b.hi) for b in self.fluid_blocks]) / float(np.prod(np.subtract(hi, lo)))
+            _check(not self.emitters and filled > 1.0 - 1e-6, "solver.particle_shifting",
+                   "applies only to flows without a free surface (fluid blocks that fill the domain, no emitters); this scene's "
+                   f"fluid fills {100 * filled:.1f} % of the domain{' and has emitters' if self.emitters else ''}: "
+                   "at a free surface the shifting pushes particles out of the water (set it to 0)")
         for i, f in enumerate(self.output.fields):
             _check(f in OUTPUT_FIELDS, f"output.fields.{i}", f"unknown field {f!r}; known: {', '.join(OUTPUT_FIELDS)}")
         for i, ob in enumerate(self.obstacles):
@@ -557,6 +565,19 @@ class Scene:
 
     def obstacle_path(self, ob: Obstacle) -> Path:
         return Path(self.source_dir) / (ob.file or "")
+
+
+def _union_volume(boxes) -> float:
+    """Volume of a union of axis-aligned boxes (lo, hi), exact: the boxes' faces cut space into cells, each in or out."""
+    if not boxes:
+        return 0.0
+    cuts = [np.unique([c for lo, hi in boxes for c in (lo[a], hi[a])]) for a in range(3)]
+    inside = np.zeros([len(c) - 1 for c in cuts], dtype=bool)
+    for lo, hi in boxes:
+        idx = [slice(np.searchsorted(cuts[a], lo[a]), np.searchsorted(cuts[a], hi[a])) for a in range(3)]
+        inside[tuple(idx)] = True
+    widths = np.einsum("i,j,k->ijk", *[np.diff(c) for c in cuts])
+    return float(widths[inside].sum())
 
 
 def _fmt(v) -> str:

@@ -78,7 +78,7 @@ def _per_particle_arrays(root, capacity: int) -> int:
     "scene_file, overrides",
     [
         ("quick.toml", ["solver.method=pcisph", *CONVENTIONAL]),
-        ("quick.toml", ["solver.method=wcsph", *CONVENTIONAL, "solver.particle_shifting=0.05"]),
+        ("taylor_green_2d.toml", ["solver.method=wcsph"]),  # with its particle shifting (no free surface)
         ("quick.toml", ["solver.method=pcisph", *METHOD]),
         ("quick.toml", ["solver.method=dfsph", *CONVENTIONAL]),
         ("stream.toml", ["particles.spacing=0.04"]),

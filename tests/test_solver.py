@@ -80,6 +80,7 @@ BASE = (SCENES / "quick.toml").read_text()
         (lambda s: s + '\n[[obstacles]]\nshape = "mesh"\nfile = "nope.obj"\n', "obstacles.0.file", "not found"),
         (lambda s: s + '\n[[obstacles]]\nshape = "sphere"\ncenter = [0.5, 0.1, 0.1]\n', "obstacles.0.radius", "needs"),
         (lambda s: s.replace("frames = 20", "frames = -3"), "output.frames", ">= 0"),
+        (lambda s: s.replace("[solver]", "[solver]\nparticle_shifting = 0.05"), "solver.particle_shifting", "28.0 % of the domain"),
     ],
 )
 def test_bad_scenes_name_the_key(tmp_path, edit, key, words):
@@ -87,6 +88,28 @@ def test_bad_scenes_name_the_key(tmp_path, edit, key, words):
         load_scene(_write(tmp_path, edit(BASE)))
     msg = str(err.value)
     assert key in msg and words in msg and "\n" not in msg
+
+
+def test_particle_shifting_is_refused_at_a_free_surface_and_kept_where_the_fluid_fills_the_domain():
+    """The fluid's share of the domain is the exact volume of the blocks' union (overlaps counted once).
+
+    Broken on purpose: the blocks' volumes summed instead of their union (the same block twice, 75 % of the tank, read
+    150 % and was let through), and the check removed (every refusal below passed)."""
+    from turbsph.solver.scene import _union_volume
+
+    assert _union_volume([((0, 0, 0), (1, 1, 1)), ((0.5, 0, 0), (1, 1, 1))]) == pytest.approx(1.0, abs=1e-12)
+    assert _union_volume([((0, 0, 0), (1, 2, 1)), ((2, 0, 0), (3, 1, 1))]) == pytest.approx(3.0, abs=1e-12)
+    shift = "solver.particle_shifting=0.05"
+    with pytest.raises(SceneError, match="fills 66.7 % of the domain"):  # the still tank: water 0.4 m deep in a 0.6 m box
+        load_scene(SCENES / "hydrostatic.toml", [shift])
+    twice = "fluid_blocks=[{lo=[0,0,0],hi=[0.3,0.6,0.12]},{lo=[0,0,0],hi=[0.3,0.6,0.12]}]"
+    with pytest.raises(SceneError, match="fills 75.0 % of the domain"):
+        load_scene(SCENES / "hydrostatic.toml", [twice, shift])
+    with pytest.raises(SceneError, match="has emitters"):
+        load_scene(SCENES / "stream.toml", [shift])
+    full = "fluid_blocks=[{lo=[0,0,0],hi=[0.4,0.6,0.12]},{lo=[0.1,0,0],hi=[0.4,0.6,0.12]}]"  # overlapping, filling the box
+    assert load_scene(SCENES / "hydrostatic.toml", [full, shift]).solver.particle_shifting == 0.05
+    assert load_scene(SCENES / "taylor_green_2d.toml").solver.particle_shifting > 0  # fully periodic, filled
 
 
 def test_overrides(tmp_path):
