@@ -29,17 +29,19 @@ REPO = Path(__file__).resolve().parents[1]
 CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
 
 
-def dfsph(tolerance: float, cfl: float = 0.4) -> list[str]:
-    """DFSPH with both tolerances at ``tolerance`` (a fraction of rho0) and the scene's CFL unless another is given."""
+def dfsph(tolerance: float, cfl: float = 0.4, warm_start: float = 0.5) -> list[str]:
+    """DFSPH with both tolerances at ``tolerance`` (a fraction of rho0), the scene's CFL unless another is given, and the
+    warm start the records were made with (0.5, SPlisHSPlasH's; the default is 0)."""
     return ["solver.method=dfsph", f"solver.dfsph.max_density_error={tolerance:g}", f"solver.dfsph.max_divergence_error={tolerance:g}",
-            *([f"solver.cfl={cfl:g}"] if cfl != 0.4 else [])]
+            *([f"solver.cfl={cfl:g}"] if cfl != 0.4 else []), f"solver.dfsph.warm_start={warm_start:g}"]
 
 
 CASES = {
     "pcisph": ["solver.method=pcisph"],
     **{f"dfsph_tol{tol}_cfl{cfl}": dfsph(float(tol), cfl)
        for tol, cfl in [("1e-2", 0.4), ("1e-2", 0.6), ("1e-2", 0.8), ("5e-3", 0.8), ("2e-3", 0.8), ("3e-3", 0.8), ("1e-2", 0.5)]},
-    "dfsph_default_cfl0.4": ["solver.method=dfsph"],
+    "dfsph_default_cfl0.4": ["solver.method=dfsph", "solver.dfsph.warm_start=0.5"],  # the default when the records were made
+    "dfsph_tol3e-3_cfl0.8_cold": dfsph(3e-3, 0.8, warm_start=0.0),  # the same at the default warm start, 0
 }
 
 

@@ -259,10 +259,17 @@ class DFSPHSettings:
     divergence_solve: bool = field(default=True, metadata=_doc("run the divergence-free solve (Algorithm 2 of Bender & Koschier 2017)"))
     min_iterations: int = field(default=2, metadata=_doc("density-solve iterations always run, >= 1"))
     max_iterations: int = field(default=100, metadata=_doc("iteration cap of each solve, >= min_iterations"))
+    warm_start: float = field(
+        default=0.0,
+        metadata=_doc("share of the previous step's kappa each solve starts from where the particle is compressed (Bender & Koschier 2017, "
+                      "Section 3.3; SPlisHSPlasH: 0.5); 0..1; 0.5 took the dam break's iterations from 4.0 to 2.4 a step and its time by 13 % "
+                      "(docs/performance.md), but lets the water column of a narrow tank breathe and churn (still water at 150 mm/s, docs/method.md)"),
+    )
 
     def __post_init__(self):
         _check(1e-5 <= self.max_density_error <= 0.1, "max_density_error", f"must be in [1e-5, 0.1], got {self.max_density_error}")
         _check(1e-5 <= self.max_divergence_error <= 0.1, "max_divergence_error", f"must be in [1e-5, 0.1], got {self.max_divergence_error}")
+        _check(0.0 <= self.warm_start <= 1.0, "warm_start", f"must be in [0, 1], got {self.warm_start}")
         _check(self.min_iterations >= 1, "min_iterations", "must be >= 1")
         _check(self.max_iterations >= self.min_iterations, "max_iterations", "must be >= min_iterations")
 

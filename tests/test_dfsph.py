@@ -122,3 +122,19 @@ def test_the_cached_pair_gradients_and_alpha_are_their_definitions():
         assert abs(alpha[i] - want_alpha) <= 1e-4 * want_alpha, (i, alpha[i], want_alpha)
         near_wall += bc[i] > 0
     assert near_wall > 0.2 * n  # the walls' terms are exercised
+
+
+def test_a_narrow_still_tank_stays_still():
+    """Water 0.4 m deep between walls 0.24 m apart (x periodic, 2,400 particles, water's viscosity), 0.3 s from rest:
+    the mean speed stays below 10 mm/s in every frame (measured 3.4, 2.9, 4.5 mm/s).
+
+    Broken on purpose: ``solver.dfsph.warm_start = 0.5`` (SPlisHSPlasH's; the default before): the column breathes with a
+    growing amplitude, 70, 132, 145 mm/s (the same tank with walls 0.4 m apart stays at 8 mm/s either way)."""
+    sets = [*DFSPH, 'domain.periodic=["x"]', "domain.hi=[0.2,0.6,0.24]", "fluid_blocks.0.hi=[0.2,0.4,0.24]", "fluid.viscosity=1e-6",
+            "boundary.viscosity=1e-6", "output.frame_rate=10"]
+    sim = Simulation(load_scene(SCENES / "hydrostatic.toml", sets), device=DEVICE)
+    speeds = []
+    for _ in range(3):
+        sim.advance_frame()
+        speeds.append(float(sim.frame().point_data["speed"].mean()))
+    assert 0.0 < max(speeds) < 0.010, speeds

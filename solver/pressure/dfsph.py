@@ -32,8 +32,10 @@ Each Jacobi step (as SPlisHSPlasH's TimeStepDFSPH): kappa_i = max(kappa_i - 0.5 
 current kappa causes: a relaxed projected Jacobi step, which lowers kappa where it overshot (the step
 kappa_i -= min(s_i - A_i, 0) alpha_i / dt^k could only raise it). r_i = min(s_i - A_i, 0) is the error. The
 solve stops from min_iterations on once the mean of -r is below the scene's tolerance (density: a
-fraction of rho0; divergence: a fraction of rho0 per step). Warm start (2017, Section 3.3, as
-SPlisHSPlasH's TimeStepDFSPH): the previous step's kappa dt^k, halved, where the particle is compressed.
+fraction of rho0; divergence: a fraction of rho0 per step). Warm start (2017, Section 3.3): each solve starts from
+``solver.dfsph.warm_start`` times the previous step's kappa dt^k where the particle is compressed. It is 0 by default:
+SPlisHSPlasH's 0.5 saves iterations, but in a tank 0.24 or 0.32 m wide the water column then breathes with a growing
+amplitude and churns at 100-150 mm/s (docs/method.md).
 The pressure written to the frames is p = kappa rho^2 / rho0 of the density solve.
 
 The positions hold still from the factor to the end of the density solve, so :func:`pair_gradients` stores
@@ -53,7 +55,6 @@ from .pcisph import PCISPHSolver, add_arrays, pcisph_loop_continue, pcisph_loop_
 
 MIN_NEIGHBORS_FOR_DIVERGENCE = wp.constant(20)  # particle deficiency (free surface, splashes): no divergence solve
 WARM_START_CAP = wp.constant(0.00025)  # SPlisHSPlasH's cap on the warm-start kappa dt^2
-WARM_START_SCALE = wp.constant(0.5)  # the previous step's kappa, halved (a full warm start overshot in the still tank)
 JACOBI_RELAXATION = wp.constant(0.5)  # SPlisHSPlasH's relaxation of the Jacobi step
 
 
@@ -154,10 +155,12 @@ def divergence_source(
     pairs: CachedPairs,
     dt: wp.array(dtype=float),
     stored: wp.array(dtype=float),
+    warm_start: float,
     rate: wp.array(dtype=float),
     kappa: wp.array(dtype=float),
 ):
-    """rate_i = max(D_i, 0) (0 where the particle has too few neighbours); kappa^v warm-started from ``stored`` (kappa dt)."""
+    """rate_i = max(D_i, 0) (0 where the particle has too few neighbours); kappa^v warm-started from ``warm_start`` times
+    ``stored`` (kappa dt)."""
     i = wp.tid()
     d = wp.max(density_rate(i, v[i], v, pairs), 0.0)
     if pairs.fluid.count[i] + pairs.bnd.count[i] < MIN_NEIGHBORS_FOR_DIVERGENCE:
@@ -165,7 +168,7 @@ def divergence_source(
     rate[i] = d
     kv = float(0.0)
     if d > 0.0:
-        kv = 0.5 * stored[i] / dt[0]
+        kv = warm_start * stored[i] / dt[0]
     kappa[i] = kv
 
 
@@ -178,17 +181,19 @@ def density_source(
     dt: wp.array(dtype=float),
     stored: wp.array(dtype=float),
     v_star: wp.array(dtype=wp.vec3),
+    warm_start: float,
     rho_adv: wp.array(dtype=float),
     kappa: wp.array(dtype=float),
 ):
-    """rho_adv = rho_hat + dt D(v*) with v* = u_{t-1/2} + dt a_np (:func:`predict_velocity`); kappa warm-started."""
+    """rho_adv = rho_hat + dt D(v*) with v* = u_{t-1/2} + dt a_np (:func:`predict_velocity`); kappa warm-started from
+    ``warm_start`` times the stored kappa dt^2."""
     i = wp.tid()
     h = dt[0]
     adv = rho[i] / p.rest_density + h * density_rate(i, v_star[i], v_star, pairs)
     rho_adv[i] = adv
     k = float(0.0)
     if adv > 1.0:
-        k = WARM_START_SCALE * wp.min(stored[i], WARM_START_CAP) / (h * h)
+        k = warm_start * wp.min(stored[i], WARM_START_CAP) / (h * h)
     kappa[i] = k
 
 
@@ -430,7 +435,7 @@ class DFSPHSolver:
     def divergence_solve(self, device_loops: bool = False) -> None:
         """Algorithm 2: make the starting velocity divergence-free at the new positions; u_{t-1/2} += dt a^v."""
         s, n = self.state, self.state.count
-        self.launch(divergence_source, n, [s.v_half, *self._args(), s.dt, self.stored_divergence, self.source, self.kappa])
+        self.launch(divergence_source, n, [s.v_half, *self._args(), s.dt, self.stored_divergence, self.cfg.warm_start, self.source, self.kappa])
         result = self._solve(0, self.cfg.max_divergence_error, device_loops)
         self._pressure_acceleration(0)
         self.launch(add_velocity, n, [s.v_half, self.accel_p, s.dt])
@@ -442,7 +447,8 @@ class DFSPHSolver:
         """Algorithm 3: kappa such that the predicted density is rho0 where compressed; a_t = a_np + a^p."""
         s, n = self.state, self.state.count
         self.launch(predict_velocity, n, [s.v_half, self.accel_np, s.dt, self.v_star])
-        self.launch(density_source, n, [s.rho, *self._args(), self.params, s.dt, self.stored_density, self.v_star, self.source, self.kappa])
+        self.launch(density_source, n, [s.rho, *self._args(), self.params, s.dt, self.stored_density, self.v_star, self.cfg.warm_start, self.source,
+                                        self.kappa])
         result = self._solve(1, self.cfg.max_density_error, device_loops)
         self._pressure_acceleration(1)
         self.launch(add_arrays, n, [self.accel_np, self.accel_p, s.accel])
