@@ -95,6 +95,8 @@ OUR_CASES = {
     "ours_method": {"label": "turbsph PCISPH + turbulence method (scene default)", "sets": []},
     "ours_dfsph": {"label": "turbsph DFSPH (conventional)", "sets": DFSPH_AT_THEIR_TOLERANCES + CONVENTIONAL},
     "ours_dfsph_method": {"label": "turbsph DFSPH + turbulence method", "sets": DFSPH_AT_THEIR_TOLERANCES},
+    "ours_dfsph_warm": {"label": "turbsph DFSPH (conventional), warm-started at 0.5 as theirs",
+                        "sets": DFSPH_AT_THEIR_TOLERANCES + ["solver.dfsph.warm_start=0.5"] + CONVENTIONAL},
 }
 # back to back, each pair of like solvers next to each other
 DEFAULT_CASES = ["sph_wcsph", "ours_wcsph", "sph_pcisph", "ours_pcisph", "sph_dfsph", "ours_method"]
@@ -105,6 +107,7 @@ RATIOS = [  # (ours, theirs, what)
     ("ours_pcisph", "sph_dfsph", "our PCISPH vs their DFSPH (the bar)"),
     ("ours_method", "sph_dfsph", "our method vs their DFSPH"),
     ("ours_dfsph", "sph_dfsph", "DFSPH vs DFSPH (same tolerances)"),
+    ("ours_dfsph_warm", "sph_dfsph", "DFSPH vs DFSPH (same tolerances and warm start)"),
     ("ours_dfsph_method", "sph_dfsph", "our DFSPH + method vs their DFSPH"),
     ("ours_method", "ours_pcisph", "method overhead on CPU (ours / ours)"),
 ]
