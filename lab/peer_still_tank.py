@@ -35,29 +35,6 @@ OURS = {
 }
 
 
-def sph_scene(case: dict, unitbox: Path) -> dict:
-    """The SPlisHSPlasH scene: the tank as an inverted unit box one radius outside our walls' first layer, the water
-    block on our lattice (denseMode 0 puts the first particle 2r inside the block: a block shifted by -r)."""
-    gap = RADIUS * 2
-    size = [s + 2 * gap for s in TANK]
-    centre = [s / 2 for s in TANK]
-    config = {"particleRadius": RADIUS, "simulationMethod": case["method"], "gravitation": [0.0, -9.81, 0.0],
-              "timeStepSize": case["dt"], "cflMethod": case["cfl"], "cflFactor": 1.0, "cflMaxTimeStepSize": 0.002,
-              "boundaryHandlingMethod": case["boundary"], "enableZSort": True, "enablePartioExport": False,
-              "enableVTKExport": False, "enableRigidBodyExport": False, "enableRigidBodyVTKExport": False,
-              "enableStateExport": False, "enableAsyncExport": False, "particleAttributes": ""}
-    config.update(case["solver"])
-    return {
-        "Configuration": config,
-        "Materials": [{"id": "Fluid", "density0": 1000.0, "viscosityMethod": 1, "Standard viscosity": {"viscosity": NU, "viscosityBoundary": NU}}],
-        "RigidBodies": [{"geometryFile": str(unitbox), "translation": centre, "rotationAxis": [1, 0, 0], "rotationAngle": 0, "scale": size,
-                         "isDynamic": False, "isWall": True, "mapInvert": True, "mapThickness": 0.0,
-                         "mapResolution": [max(1, round(s / (4 * RADIUS))) for s in size]}],
-        "FluidBlocks": [{"denseMode": 0, "start": [-RADIUS, -RADIUS, -RADIUS], "end": [TANK[0] + RADIUS, DEPTH + RADIUS, TANK[2] + RADIUS],
-                         "translation": [0, 0, 0], "scale": [1, 1, 1]}],
-    }
-
-
 def sph_child(scene: Path, result: Path, t_end: float) -> None:
     """In its own process: run the scene, sample the fluid's speeds every 0.1 s of simulated time."""
     import pysplishsplash as sph
@@ -90,12 +67,14 @@ def sph_child(scene: Path, result: Path, t_end: float) -> None:
 
 
 def run_sph(name: str, t_end: float, work: Path) -> dict:
-    from turbsph.pipelines.bench.peer import GL_DISPATCH, SPH_CASES, unitbox_path
+    from turbsph.pipelines.bench.peer import GL_DISPATCH, SPH_CASES, sph_scene, unitbox_path
 
     folder = work / name
     folder.mkdir(parents=True, exist_ok=True)
     scene = folder / "scene.json"
-    scene.write_text(json.dumps(sph_scene(SPH_CASES[name], unitbox_path()), indent=1))
+    # the tank as an inverted unit box one radius outside our walls' first layer (the gap 2r), the water block on our lattice
+    tank, column = ((0.0, 0.0, 0.0), TANK), ((0.0, 0.0, 0.0), (TANK[0], DEPTH, TANK[2]))
+    scene.write_text(json.dumps(sph_scene(SPH_CASES[name], unitbox_path(), 2 * RADIUS, tank=tank, column=column, nu=NU), indent=1))
     result = folder / "result.json"
     env = dict(os.environ, OMP_NUM_THREADS="2", LD_PRELOAD=GL_DISPATCH)  # as turbsph bench peer: the wheel's GL needs it first
     proc = subprocess.run([sys.executable, __file__, "--sph-child", str(scene), str(result), str(t_end)], capture_output=True, text=True, env=env)

@@ -190,14 +190,16 @@ def unitbox_path() -> Path:
     raise FileNotFoundError("UnitBox.obj not found among pysplishsplash's installed files")
 
 
-def sph_scene(case: dict, unitbox: Path, wall_gap: float) -> dict:
-    """The SPlisHSPlasH scene (JSON dict) of one case: our column and fluid, our tank grown by ``wall_gap`` per face."""
-    size = [h - l + 2 * wall_gap for l, h in zip(TANK_LO, TANK_HI)]
-    centre = [(l + h) / 2 for l, h in zip(TANK_LO, TANK_HI)]
+def sph_scene(case: dict, unitbox: Path, wall_gap: float, tank=(TANK_LO, TANK_HI), column=(COLUMN_LO, COLUMN_HI), nu: float = NU) -> dict:
+    """The SPlisHSPlasH scene (JSON dict) of one case: our water block ``column`` and fluid (kinematic viscosity ``nu``),
+    our ``tank`` (lo, hi) grown by ``wall_gap`` per face (defaults: the dam break)."""
+    tank_lo, tank_hi = tank
+    size = [h - l + 2 * wall_gap for l, h in zip(tank_lo, tank_hi)]
+    centre = [(l + h) / 2 for l, h in zip(tank_lo, tank_hi)]
     # denseMode 0 puts round(extent / 2r) - 1 particles per axis, the first one 2r inside the block: a block one
     # spacing larger, shifted by -r, gives our lattice (cell centres 0.01 .. 0.39 etc., 20 x 40 x 30 particles).
-    start = [l - RADIUS for l in COLUMN_LO]
-    end = [h + RADIUS for h in COLUMN_HI]
+    start = [l - RADIUS for l in column[0]]
+    end = [h + RADIUS for h in column[1]]
     config = {
         "particleRadius": RADIUS,
         "simulationMethod": case["method"],
@@ -220,7 +222,7 @@ def sph_scene(case: dict, unitbox: Path, wall_gap: float) -> dict:
     return {
         "Configuration": config,
         "Materials": [{"id": "Fluid", "density0": RHO0, "viscosityMethod": 1,
-                       "Standard viscosity": {"viscosity": NU, "viscosityBoundary": NU}}],
+                       "Standard viscosity": {"viscosity": nu, "viscosityBoundary": nu}}],
         "RigidBodies": [{"geometryFile": str(unitbox), "translation": centre, "rotationAxis": [1, 0, 0], "rotationAngle": 0,
                          "scale": size, "isDynamic": False, "isWall": True, "mapInvert": True, "mapThickness": 0.0,
                          "mapResolution": [max(1, round(s / (4 * RADIUS))) for s in size]}],
