@@ -4,7 +4,7 @@ host loop computes, and it runs the paper's method on top as the other solvers d
 Broken on purpose: the Jacobi update's kappa step without the factor alpha (the three tolerance tests
 failed). Not caught here: the divergence residual's units (the dam break's start-of-step divergence is
 almost nil after a converged density solve). DFSPH's wall pressure in the density solve is guarded by the sample-tank
-test (tests/test_validation.py: with ``boundary.pressure = "akinci"`` its layer error is 6.0 %, bounded at 2 %).
+test (tests/test_validation.py: with ``boundary.pressure = "akinci"`` its layer error is 3.9 %, bounded at 1 %).
 """
 
 from __future__ import annotations

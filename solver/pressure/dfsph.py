@@ -439,7 +439,8 @@ class DFSPHSolver:
         result = self._solve(0, self.cfg.max_divergence_error, device_loops)
         self._pressure_acceleration(0)
         self.launch(add_velocity, n, [s.v_half, self.accel_p, s.dt])
-        self.launch(store_kappa, n, [self.kappa, s.dt, 1, self.stored_divergence])
+        if self.cfg.warm_start > 0.0:  # the stored kappa only feeds the next step's warm start
+            self.launch(store_kappa, n, [self.kappa, s.dt, 1, self.stored_divergence])
         if result is not None:
             self.last_divergence = result[:2]
 
@@ -452,7 +453,8 @@ class DFSPHSolver:
         result = self._solve(1, self.cfg.max_density_error, device_loops)
         self._pressure_acceleration(1)
         self.launch(add_arrays, n, [self.accel_np, self.accel_p, s.accel])
-        self.launch(store_kappa, n, [self.kappa, s.dt, 2, self.stored_density])
+        if self.cfg.warm_start > 0.0:
+            self.launch(store_kappa, n, [self.kappa, s.dt, 2, self.stored_density])
         self.launch(kappa_to_pressure, n, [self.kappa, s.rho, self.model.rest_density, s.pressure])
         if result is not None:
             iterations, mean, peak = result
