@@ -380,11 +380,17 @@ class SmallScaleSettings(ScaleSettings):
 
     alpha: float = field(default=0.4, metadata=_doc("low-pass filter weight alpha of Eq. 10; the paper: 0.3..0.5"))
     filter_radius_factor: float = field(default=2.0, metadata=_doc("effective filter radius h_e = factor * H (the paper: 2)"))
+    filter: Literal["three_pass", "direct"] = field(
+        default="three_pass",
+        metadata=_doc("how Eq. 10's filter over h_e is computed: three_pass, three Shepard passes over the H neighbour lists with the weight (1 - (r/R)^2)^(3/2), R = h_e/2, which leave a sine wave's u' within 4 % of the direct filter's (docs/method.md; needs filter_radius_factor <= 2); direct, one walk over h_e as Algorithm 1 writes it"),
+    )
 
     def __post_init__(self):
         super().__post_init__()
         _check(0.3 <= self.alpha <= 0.5, "alpha", f"must be in [0.3, 0.5] (Algorithm 1), got {self.alpha}")
         _check(1.0 <= self.filter_radius_factor <= 3.0, "filter_radius_factor", f"must be in [1, 3], got {self.filter_radius_factor}")
+        _check(self.filter == "direct" or self.filter_radius_factor <= 2.0, "filter",
+               f"three_pass walks the H neighbour lists, so it needs filter_radius_factor <= 2 (got {self.filter_radius_factor}); use filter = \"direct\"")
 
 
 CONVENTIONAL_OVERRIDES = ("turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0")

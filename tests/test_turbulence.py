@@ -106,6 +106,65 @@ def test_ssv_tensor_matches_algorithm_1_and_vanishes_for_uniform_flow():
     assert np.abs(r["w"][:, 2]).max() > 10 * np.abs(r["w"][:, :2]).max()
 
 
+def _poly6_transfer(k, radius):
+    """Continuous 3D transfer function of S(r; h_e) = (1 - (r/h_e)^2)^3 at wavenumber k: the direct filter's known answer."""
+    r = np.linspace(0.0, radius, 4001)
+    w = (1 - (r / radius) ** 2) ** 3
+    return np.trapezoid(w * np.sinc(k * r / np.pi) * r**2, r) / np.trapezoid(w * r**2, r)
+
+
+def test_three_pass_filter_keeps_the_direct_filters_u_prime_and_is_its_own_definition():
+    """Eq. 10's filter over h_e = 2H computed as three Shepard passes over the H lists with K = (1 - (r/H)^2)^(3/2).
+
+    Known answers on the rest lattice (periodic, H = 2d):
+    - uniform flow: u' = 0, tau = 0;
+    - u = (sin k y, 0, 0): the amplitude of u' is alpha (1 - T(k)), T the continuous transfer function of S(2H)
+      (which the direct walk reproduces to 0.1 %), within 5 % at kH = 0.63, 1.26, 2.51 (measured +4.0, +3.2, +0.4 %;
+      lab/ssv_filter.py sweeps every resolved k);
+    - at every particle, u' and tau equal a numpy evaluation of the three passes (the weight and the blend as stated).
+    Broken on purpose (in solver/turbulence/ssv.py and method.py): two passes of (1 - q^2)^(1/4), whose continuum second
+    moment is S's (failed: -11.4 % at kH = 0.63); K's exponent 3 instead of 3/2 (failed: -21 %); the particle's own term
+    left out of the second and third passes (failed: +11.4 %)."""
+    sim = Simulation(_lattice_scene(["turbulence.small.k=0.05"]), device=DEVICE)  # the default filter: three_pass
+    sim._neighbors()
+    sim._density()
+    n, H, method = sim.state.count, sim.model.support, sim.turbulence
+    alpha = method.cfg.small.alpha
+
+    def run():
+        method._small_filter()  # the solver's own pass
+        return method.u_prime.numpy()[:n].astype(np.float64), method.tau.numpy()[:n].astype(np.float64)
+
+    _set_velocity(sim, lambda x: np.tile([1.0, 0.5, -0.25], (len(x), 1)))
+    up, tau = run()
+    assert np.abs(up).max() < 1e-5 and np.abs(tau).max() < 1e-5
+    for m in (1, 2, 4):
+        k = 2 * np.pi * m  # the box is 1 m along y
+        x, _ = _set_velocity(sim, lambda x: np.stack([np.sin(k * x[:, 1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1))
+        up, tau = run()
+        basis = np.sin(k * x[:, 1])
+        amplitude = up[:, 0] @ basis / (basis @ basis)
+        exact = alpha * (1 - _poly6_transfer(k, 2 * H))
+        print(f"kH = {k * H:.2f}: u' amplitude {amplitude:.5f}, Eq. 10 over 2H {exact:.5f} ({100 * (amplitude / exact - 1):+.1f} %)")
+        assert abs(amplitude / exact - 1) < 0.05
+    # the numpy twin of the three passes, at every particle (the last wave)
+    u = _set_velocity(sim, lambda x: np.stack([np.sin(k * x[:, 1]), np.cos(2 * np.pi * x[:, 0]), 0.3 * np.sin(2 * np.pi * (x[:, 0] + x[:, 1]))], axis=1))[1]
+    up, tau = run()
+    u = u.astype(np.float64)
+    L = np.array([1.0, 1.0, 0.5])  # _lattice_scene's periodic box
+    d = x[:, None, :] - x[None, :, :]
+    d -= L * np.round(d / L)
+    q2 = (d**2).sum(-1) / H**2
+    K = np.where(q2 < 1.0, np.clip(1.0 - q2, 0.0, None) ** 1.5, 0.0)
+    K /= K.sum(axis=1, keepdims=True)
+    mean_u, mean_uu = u, u[:, :, None] * u[:, None, :]
+    for _ in range(3):
+        mean_u, mean_uu = K @ mean_u, np.tensordot(K, mean_uu, axes=1)
+    ubar = (1 - alpha) * u + alpha * mean_u
+    tau_ref = (1 - alpha) * u[:, :, None] * u[:, None, :] + alpha * mean_uu - ubar[:, :, None] * ubar[:, None, :]
+    assert np.abs(up - (u - ubar)).max() < 1e-5 and np.abs(tau - tau_ref).max() < 1e-5
+
+
 def _run(overrides, frames=4):
     sim = Simulation(load_scene(SCENES / "quick.toml", list(overrides)), device=DEVICE)
     for _ in range(frames):

@@ -21,7 +21,7 @@ import warp as wp
 
 from .hermite import velocity_at_t
 from .evolution import ScaleState
-from .ssv import ssv_filter_velocity
+from .ssv import ssv_filter_first_pass, ssv_filter_last_pass, ssv_filter_middle_pass, ssv_filter_velocity
 from .vorticity import SCALES, apply_external_force, confine_walk, evolve_walk, vorticity_walk
 
 
@@ -65,6 +65,9 @@ class TurbulenceMethod:
             self.u_prime = wp.zeros(cap, dtype=wp.vec3, device=dev)
             self.tau = wp.zeros(cap, dtype=wp.mat33, device=dev)
             self.filter_radius = cfg.small.filter_radius_factor * model.support
+            self.pass_filter = cfg.small.filter == "three_pass"
+            if self.pass_filter:  # two passes' means of u and u u^T (its diagonal and upper triangle)
+                self.filter_means = [[wp.zeros(cap, dtype=wp.vec3, device=dev) for _ in range(3)] for _ in range(2)]
         if "large" in self.scales:
             from .instant_kernels import InstantKernels
 
@@ -85,7 +88,7 @@ class TurbulenceMethod:
         per = 12  # f_ext
         for name in cfg.active_scales():
             per += 36 + (4 if cfg.confine == "vortex_cores" else 0)  # computed, carried, Eq. 12's output (and chi)
-            per += {"small": 12 + 36, "large": 12}.get(name, 0)  # u' and tau; N_L
+            per += {"small": 12 + 36 + (72 if cfg.small.filter == "three_pass" else 0), "large": 12}.get(name, 0)  # u', tau (and two filter passes' means); N_L
         return per
 
     def _scale_state(self, name: str) -> ScaleState:
@@ -117,7 +120,7 @@ class TurbulenceMethod:
         if "large" in self.scales:
             out.append(("vorticity large (instant kernels)", self._large))
         if "small" in self.scales:
-            out.append(("vorticity small: 2H filter (SSV)", self._small_filter))
+            out.append(("vorticity small: 2H filter (SSV)", self._small_filter))  # either form (turbulence.small.filter)
         if self.hermite_viscosity or "normal" in self.scales or "small" in self.scales:
             out.append(("neighbour walk: viscosity at t, SPH curl, div tau", self._walk))
         if self.scales:
@@ -143,8 +146,16 @@ class TurbulenceMethod:
 
     def _small_filter(self):
         s = self.state
+        alpha = self.cfg.small.alpha
+        if self.pass_filter:
+            radius, lists = 0.5 * self.filter_radius, self.fluid.lists
+            first, second = self.filter_means
+            self.launch(ssv_filter_first_pass, s.count, [s.x, s.u, lists, self.params, radius, *first])
+            self.launch(ssv_filter_middle_pass, s.count, [s.x, lists, self.params, radius, *first, *second])
+            self.launch(ssv_filter_last_pass, s.count, [s.x, s.u, lists, self.params, radius, alpha, *second, self.u_prime, self.tau])
+            return
         grid, im = self.fluid.grid.view, self.fluid.use_images
-        self.launch(ssv_filter_velocity, s.count, [grid, s.x, s.u, self.params, im, self.filter_radius, self.cfg.small.alpha, self.u_prime, self.tau])
+        self.launch(ssv_filter_velocity, s.count, [grid, s.x, s.u, self.params, im, self.filter_radius, alpha, self.u_prime, self.tau])
 
     def _walk(self):
         s, b = self.state, self.boundary

@@ -5,8 +5,16 @@ The resolved SPH velocity u is split as u = u_bar + u' by the low-pass filter of
     tau_i = filter(u u^T)_i - u_bar_i u_bar_i^T            (Eq. 9, Algorithm 1 steps 1-2, one neighbour walk)
     f_i^sgs = div tau_i = sum_j V_j (tau_j - tau_i) grad W_ij   (row-wise divergence, Appendix A, Eq. 13)
     omega_i^S = |div tau_i| (curl u')_i                       (Eq. 11; unit m/s^3)
-The filter is its own kernel (its walk is the cell grid over 2H); the divergence and the curl of u'
-are pair terms of the fused H walk (solver/turbulence/vorticity.py).
+The filter has two forms (``turbulence.small.filter``):
+- ``"direct"``: Eq. 10 as written, one walk of the cell grid over h_e (about 270 neighbours at h_e = 2H);
+- ``"three_pass"`` (default): the same filter as three Shepard passes over the H neighbour lists, each with the
+  weight K(r) = (1 - (r / R)^2)^(3/2), R = h_e / 2. The passes convolve K with itself; the composite's second
+  moment is 3 R^2 / 8 per axis against S(h_e)'s h_e^2 / 11 (+3 %), and the u' it leaves of a sine wave lies within
+  +4.0 / -0.8 % of the direct filter's on the rest lattice and within 2.8 % in the continuum, at every resolved
+  wavelength (lab/ssv_filter.py, docs/benchmarks/cpu/ssv_filter.json). About 3 x 33 neighbour reads instead of
+  about 550 candidates. Two passes cannot match: a weight that vanishes at R = H reaches at most 0.33 H^2 on the
+  lattice (d = H / 2) against 0.36.
+The divergence and the curl of u' are pair terms of the fused H walk (solver/turbulence/vorticity.py).
 """
 
 import warp as wp
@@ -14,7 +22,7 @@ import warp as wp
 from ..cell_grid import CellGridView, row_range, row_span
 from ..kernels import filter_s
 from ..model import SphParams
-from ..neighbors import image_active, image_count, image_offset
+from ..neighbors import NeighborList, image_active, image_count, image_offset, pair_vector
 from ..passes import range_safe
 
 
@@ -74,6 +82,133 @@ def ssv_filter_velocity(
         of = acc_off / ws
         filtered = wp.mat33(dg[0], of[0], of[1], of[0], dg[1], of[2], of[1], of[2], dg[2])
         uu = (1.0 - alpha) * uu + alpha * filtered
+    u_prime[i] = ui - ub
+    tau[i] = uu - wp.outer(ub, ub)
+
+
+@wp.func
+def pass_weight(r2: float, radius2: float) -> float:
+    """One filter pass's weight K = (1 - r^2 / R^2)^(3/2) for r < R (the three-pass form of Eq. 10, module docstring)."""
+    k = float(0.0)
+    if r2 < radius2:
+        t = 1.0 - r2 / radius2
+        k = t * wp.sqrt(t)
+    return k
+
+
+@wp.func
+def symmetric_upper(u: wp.vec3) -> wp.vec3:
+    """The off-diagonal entries (xy, xz, yz) of u u^T."""
+    return wp.vec3(u[0] * u[1], u[0] * u[2], u[1] * u[2])
+
+
+@range_safe
+@wp.kernel
+def ssv_filter_first_pass(
+    x: wp.array(dtype=wp.vec3),
+    vel: wp.array(dtype=wp.vec3),
+    fluid: NeighborList,
+    p: SphParams,
+    pass_radius: float,
+    mean_u: wp.array(dtype=wp.vec3),
+    mean_uu_diag: wp.array(dtype=wp.vec3),
+    mean_uu_off: wp.array(dtype=wp.vec3),
+):
+    """First pass of the three-pass filter: the K-weighted Shepard means of u and u u^T over R (the fluid lists, R <= H)."""
+    i = wp.tid()
+    xi = x[i]
+    ui = vel[i]
+    acc = ui  # the particle itself, K(0) = 1
+    acc_diag = wp.cw_mul(ui, ui)
+    acc_off = symmetric_upper(ui)
+    ws = float(1.0)
+    r2_max = pass_radius * pass_radius
+    k = int(0)
+    k_end = fluid.count[i]
+    while k < k_end:  # not range(): see build_neighbor_list
+        j = fluid.index[i, k]
+        if j != i:
+            d = pair_vector(xi, x[j], p)
+            w = pass_weight(wp.dot(d, d), r2_max)
+            uj = vel[j]
+            acc += w * uj
+            acc_diag += w * wp.cw_mul(uj, uj)
+            acc_off += w * symmetric_upper(uj)
+            ws += w
+        k += 1
+    mean_u[i] = acc / ws
+    mean_uu_diag[i] = acc_diag / ws
+    mean_uu_off[i] = acc_off / ws
+
+
+@wp.func
+def mean_of_means(i: int, xi: wp.vec3, x: wp.array(dtype=wp.vec3), fluid: NeighborList, p: SphParams, r2_max: float,
+                  mean_u: wp.array(dtype=wp.vec3), mean_uu_diag: wp.array(dtype=wp.vec3), mean_uu_off: wp.array(dtype=wp.vec3)):
+    """The K-weighted Shepard means over R of the previous pass's means of u, diag(u u^T) and its upper triangle."""
+    acc = mean_u[i]
+    acc_diag = mean_uu_diag[i]
+    acc_off = mean_uu_off[i]
+    ws = float(1.0)
+    k = int(0)
+    k_end = fluid.count[i]
+    while k < k_end:
+        j = fluid.index[i, k]
+        if j != i:
+            d = pair_vector(xi, x[j], p)
+            w = pass_weight(wp.dot(d, d), r2_max)
+            acc += w * mean_u[j]
+            acc_diag += w * mean_uu_diag[j]
+            acc_off += w * mean_uu_off[j]
+            ws += w
+        k += 1
+    return acc / ws, acc_diag / ws, acc_off / ws
+
+
+@range_safe
+@wp.kernel
+def ssv_filter_middle_pass(
+    x: wp.array(dtype=wp.vec3),
+    fluid: NeighborList,
+    p: SphParams,
+    pass_radius: float,
+    mean_u: wp.array(dtype=wp.vec3),
+    mean_uu_diag: wp.array(dtype=wp.vec3),
+    mean_uu_off: wp.array(dtype=wp.vec3),
+    out_u: wp.array(dtype=wp.vec3),
+    out_uu_diag: wp.array(dtype=wp.vec3),
+    out_uu_off: wp.array(dtype=wp.vec3),
+):
+    """Second pass: the means of the first pass's means."""
+    i = wp.tid()
+    m, dg, of = mean_of_means(i, x[i], x, fluid, p, pass_radius * pass_radius, mean_u, mean_uu_diag, mean_uu_off)
+    out_u[i] = m
+    out_uu_diag[i] = dg
+    out_uu_off[i] = of
+
+
+@range_safe
+@wp.kernel
+def ssv_filter_last_pass(
+    x: wp.array(dtype=wp.vec3),
+    vel: wp.array(dtype=wp.vec3),
+    fluid: NeighborList,
+    p: SphParams,
+    pass_radius: float,
+    alpha: float,
+    mean_u: wp.array(dtype=wp.vec3),
+    mean_uu_diag: wp.array(dtype=wp.vec3),
+    mean_uu_off: wp.array(dtype=wp.vec3),
+    u_prime: wp.array(dtype=wp.vec3),
+    tau: wp.array(dtype=wp.mat33),
+):
+    """Third pass: the means of the second pass's means, then Eq. 10's blend, u' and tau (Eq. 9), as
+    :func:`ssv_filter_velocity` does after its one walk."""
+    i = wp.tid()
+    ui = vel[i]
+    m, dg, of = mean_of_means(i, x[i], x, fluid, p, pass_radius * pass_radius, mean_u, mean_uu_diag, mean_uu_off)
+    ub = (1.0 - alpha) * ui + alpha * m
+    filtered = wp.mat33(dg[0], of[0], of[1], of[0], dg[1], of[2], of[1], of[2], dg[2])
+    uu = (1.0 - alpha) * wp.outer(ui, ui) + alpha * filtered
     u_prime[i] = ui - ub
     tau[i] = uu - wp.outer(ub, ub)
 
