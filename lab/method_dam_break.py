@@ -26,7 +26,8 @@ from turbsph.solver.simulation import Simulation
 
 REPO = Path(__file__).resolve().parents[1]
 CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
-VARIANTS = {"conventional": CONVENTIONAL, "everywhere": ['turbulence.confine="everywhere"'], "vortex_cores": ['turbulence.confine="vortex_cores"']}
+VARIANTS = {"conventional": CONVENTIONAL, "everywhere": ['turbulence.confine="everywhere"'], "vortex_cores": ['turbulence.confine="vortex_cores"'],
+            "vortex_cores_unbounded": ['turbulence.confine="vortex_cores"', "turbulence.rotation_speed_bound=false"]}
 
 
 def run(name: str, spacing: float, t_end: float) -> dict:

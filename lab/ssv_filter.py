@@ -110,7 +110,7 @@ def evaluate(sim, form: str) -> dict:
     b = sim.boundary
     wp.launch(vorticity_walk(False, False, True), dim=n,
               inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, b.x, b.psi, b.velocity, b.lists, sim.params,
-                      out["tau"], out["up"], None, None, out["w"], None, None, 0.0], device="cpu")
+                      out["tau"], out["up"], None, None, out["w"], None, None, 0.0, 0.0], device="cpu")
     r = {k: out[k].numpy()[:n].astype(np.float64) for k in ("up", "tau", "w")}
     wm = np.linalg.norm(r["w"], axis=1)
     # omega_S = |div tau| curl u' (Eq. 11): |div tau| = |omega_S| / |curl u'| is not recoverable; report omega_S and its size

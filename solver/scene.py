@@ -416,6 +416,10 @@ class TurbulenceSettings:
         default=0.018,
         metadata=_doc("c of the particle scale's numerical viscosity nu_num = c |omega| H^2 in chi_nu (confine = vortex_cores); measured on the 2D vortex, Wendland C2, H = 2d: 0.018 (lab/numerical_viscosity.py); 1e-4..1"),
     )
+    rotation_speed_bound: bool = field(
+        default=True,
+        metadata=_doc("confine = vortex_cores: also weigh each scale's force by chi_U = min(1, |omega| l / epsilon), l = H (the normal and small scales) or h_L (the large): Eq. 6's speed epsilon is bounded by the vortex's own rotation speed across the scale, so SPH noise (about 1 mm/s in still water) is not confined at full strength (docs/method.md)"),
+    )
     external_force: Literal["after_solve", "before_solve"] = field(
         default="after_solve",
         metadata=_doc("where f_ext (confinement, and the viscosity on the Hermite u_t) enters: after_solve adds this step's f_ext to u_{t+1/2} and a_t after the pressure solve; before_solve adds it to the next step's non-pressure forces, so the pressure solve and the Hermite tangents see it (one step late)"),

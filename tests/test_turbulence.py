@@ -46,7 +46,7 @@ def _walk(sim, omega_normal=None, tau=None, u_prime=None, omega_small=None):
         vorticity_walk(False, omega_normal is not None, ssv),
         dim=sim.state.count,
         inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, b.x, b.psi, b.velocity, b.lists, sim.params,
-                tau, u_prime, None, omega_normal, omega_small, None, None, 0.0],
+                tau, u_prime, None, omega_normal, omega_small, None, None, 0.0, 0.0],
         device=DEVICE,
     )
 

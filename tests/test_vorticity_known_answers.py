@@ -93,21 +93,29 @@ SHEAR_RATE = 0.8  # [1/s]
 
 
 @pytest.mark.parametrize("scale", ["normal", "large"])
-def test_confinement_weight_is_one_in_a_rigid_rotation_and_zero_in_a_plane_shear(scale):
-    """Eq. 6's weight chi = chi_Q chi_nu (``turbulence.confine = "vortex_cores"``, solver/turbulence/confinement.py) from
-    each resolved scale's own velocity gradient, on every particle of a free block: for a rigid rotation (a vortex core)
-    chi_Q = 1 and chi is the numerical share nu_num / (nu_num + nu), nu_num = c |2 Omega| H^2; 0 for a plane shear
-    u = (gamma y, 0, 0) (|Omega| = |S|: the confinement would push a channel's flow along its walls) and for a pure
-    strain (gamma x, -gamma y, 0).
+@pytest.mark.parametrize("rate", [1.0, 0.1])
+def test_confinement_weight_is_one_in_a_rigid_rotation_and_zero_in_a_plane_shear(scale, rate):
+    """Eq. 6's weight chi = chi_Q chi_nu chi_U (``turbulence.confine = "vortex_cores"``, solver/turbulence/confinement.py)
+    from each resolved scale's own velocity gradient, on every particle of a free block: for a rigid rotation (a vortex
+    core) chi_Q = 1, chi_nu = nu_num / (nu_num + nu) with nu_num = c |2 Omega| H^2, and chi_U = min(1, |2 Omega| l / epsilon)
+    (l = H, or h_L for the large scale): 1 at the full rate (|2 Omega| H = 0.19 m/s > epsilon = 0.1 m/s), 0.19 (normal) and
+    0.56 (large) at a tenth of it; 0 for a plane shear u = (gamma y, 0, 0) (|Omega| = |S|: the confinement would push a
+    channel's flow along its walls) and for a pure strain (gamma x, -gamma y, 0).
 
     Broken on purpose: chi = |Omega|^2 / (|Omega|^2 + |S|^2) (no Q-criterion) failed the shear at 0.5 everywhere; the
-    large scale's chi taken from the uncorrected G (no L^-1) failed the rotation, chi 0.32-0.95."""
+    large scale's chi taken from the uncorrected G (no L^-1) failed the rotation, chi 0.32-0.95; chi_U with l = H for the
+    large scale too failed its slow rotation (chi 0.037 against 0.110)."""
     sim = _sim("free surface")
     centre = 0.5 * (np.asarray(sim.scene.fluid_blocks[0].lo) + np.asarray(sim.scene.fluid_blocks[0].hi))
     nu = sim.model.viscosity / sim.model.viscosity_moment  # the applied viscosity
-    nu_num = sim.scene.turbulence.numerical_viscosity * np.linalg.norm(2 * OMEGA) * sim.model.support ** 2
+    omega = rate * OMEGA
+    vorticity = np.linalg.norm(2 * omega)
+    nu_num = sim.scene.turbulence.numerical_viscosity * vorticity * sim.model.support ** 2
+    length = sim.model.support * (sim.scene.turbulence.large.kernel_radius_factor if scale == "large" else 1.0)
+    chi_u = min(1.0, vorticity * length / sim.scene.turbulence.epsilon)
+    assert (chi_u == 1.0) == (rate == 1.0)  # the bound at work only in the slow rotation
     fields = {
-        "rotation": (lambda x: np.cross(OMEGA, x - centre), nu_num / (nu_num + nu)),
+        "rotation": (lambda x: np.cross(omega, x - centre), nu_num / (nu_num + nu) * chi_u),
         "shear": (lambda x: np.stack([SHEAR_RATE * (x[:, 1] - centre[1]), 0 * x[:, 0], 0 * x[:, 0]], axis=1), 0.0),
         "strain": (lambda x: np.stack([SHEAR_RATE * (x[:, 0] - centre[0]), -SHEAR_RATE * (x[:, 1] - centre[1]), 0 * x[:, 0]], axis=1), 0.0),
     }
@@ -116,7 +124,7 @@ def test_confinement_weight_is_one_in_a_rigid_rotation_and_zero_in_a_plane_shear
         _computed(sim, velocity)
         chi = sim.turbulence.scales[scale].weight.numpy()[:n]
         covered = chi > 0 if scale == "large" and expected > 0 else np.ones(n, bool)  # particles with a valid kernel in reach
-        assert 0.1 < expected < 0.999 or expected == 0.0  # both factors at work in the rotation
-        print(scale, name, "chi in", chi.min(), chi.max(), "covered", covered.mean())
+        assert 0.01 < expected < 0.999 or expected == 0.0  # the factors at work in the rotation
+        print(scale, name, "chi in", chi.min(), chi.max(), "covered", covered.mean(), "expected", expected)
         assert covered.mean() > 0.95
         assert np.abs(chi[covered] - expected).max() < 2e-3 * max(expected, 1.0), f"{scale} {name}: chi in [{chi.min():.3g}, {chi.max():.3g}], expected {expected}"

@@ -127,6 +127,7 @@ def kernel_vorticity(
     h_large: float,
     symmetric: int,
     numerical_viscosity: float,
+    vorticity_floor: float,
     omega: wp.array(dtype=wp.vec3),
     valid: wp.array(dtype=float),
     chi: wp.array(dtype=float),
@@ -162,7 +163,7 @@ def kernel_vorticity(
     rotation = float(0.0)
     if well_conditioned(moment):
         a = grad_u * wp.inverse(moment)
-        rotation = confinement_weight(a, p, numerical_viscosity)
+        rotation = confinement_weight(a, p, numerical_viscosity, vorticity_floor)
         if symmetric == 0:
             w = curl_of_gradient(a)
     elif symmetric == 0:
@@ -253,7 +254,7 @@ class InstantKernels:
     """Instant kernels of one run: generation (per frame) and the large-scale vorticity (per step)."""
 
     def __init__(self, *, params: SphParams, model, settings, capacity: int, periodic: bool, device, block_dim: int = 256,
-                 launch: Launcher | None = None, numerical_viscosity: float = 0.0):
+                 launch: Launcher | None = None, numerical_viscosity: float = 0.0, speed_bound: float = 0.0):
         self.params = params
         self.device = device
         self.block_dim = block_dim  # CUDA threads per block of the per-particle launches
@@ -264,6 +265,7 @@ class InstantKernels:
         self.use_images = 1 if periodic else 0
         self.symmetric = 1 if settings.curl_form == "symmetric" else 0
         self.numerical_viscosity = float(numerical_viscosity)
+        self.vorticity_floor = float(speed_bound) / self.radius  # chi_U's epsilon / h_L (0: no bound)
         lo, hi = np.asarray(model.domain_lo), np.asarray(model.domain_hi)
         cell = self.min_distance / np.sqrt(3.0)
         cells = np.prod(np.ceil((hi - lo) / cell))
@@ -319,7 +321,7 @@ class InstantKernels:
                   device=self.device, block_dim=self.block_dim)
         launch = self.launch
         launch(kernel_average_finish, k, [self.sum_u, self.sum_rho, self.sum_w, self.sum_offset, p.rest_density, self.u, self.rho, self.offset], block_dim=256)
-        launch(kernel_vorticity, k, [self.grid.id, c, self.u, self.rho, self.offset, self.volume, p, im, r, self.symmetric, self.numerical_viscosity,
+        launch(kernel_vorticity, k, [self.grid.id, c, self.u, self.rho, self.offset, self.volume, p, im, r, self.symmetric, self.numerical_viscosity, self.vorticity_floor,
                                      self.omega, self.valid, self.chi], block_dim=256)
         launch(kernel_direction, k, [self.grid.id, c, self.omega, self.valid, self.volume, p, im, r, self.direction], block_dim=256)
         with_weight = 0 if weight_out is None else 1

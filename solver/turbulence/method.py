@@ -53,6 +53,7 @@ class TurbulenceMethod:
         self.fluid, self.boundary, self.launch = fluid, boundary, launch
         dev, cap = state.device, state.capacity
         self.cores = cfg.confine == "vortex_cores"
+        self.speed_bound = cfg.epsilon if self.cores and cfg.rotation_speed_bound else 0.0  # chi_U's epsilon (0: no bound)
         self.scales: dict[str, _Scale] = {name: _Scale(getattr(cfg, name), cap, dev, self.cores) for name in cfg.active_scales()}
         self.hermite_viscosity = cfg.hermite and model.viscosity > 0
         self.active = cfg.hermite or bool(self.scales)
@@ -72,7 +73,8 @@ class TurbulenceMethod:
             from .instant_kernels import InstantKernels
 
             self.kernels = InstantKernels(params=params, model=model, settings=cfg.large, capacity=cap, periodic=periodic, device=dev,
-                                          block_dim=launch.block_dim, launch=launch, numerical_viscosity=cfg.numerical_viscosity)
+                                          block_dim=launch.block_dim, launch=launch, numerical_viscosity=cfg.numerical_viscosity,
+                                          speed_bound=self.speed_bound)
             self.direction_large = wp.zeros(cap, dtype=wp.vec3, device=dev)
         self._scale_states = [self._scale_state(name) for name in SCALES]  # a scale that is off: an empty struct
         on = tuple(name in self.scales for name in SCALES)
@@ -169,7 +171,8 @@ class TurbulenceMethod:
             [s.x, s.u, s.rho, self.fluid.lists, b.x, b.psi, b.velocity, b.lists, self.params,
              self.tau if ssv else None, self.u_prime if ssv else None, self.accel_ext,
              normal.computed if normal else None, self.scales["small"].computed if ssv else None,
-             normal.weight if normal else None, self.scales["small"].weight if ssv else None, float(self.cfg.numerical_viscosity)],
+             normal.weight if normal else None, self.scales["small"].weight if ssv else None, float(self.cfg.numerical_viscosity),
+             self.speed_bound / self.model.support],
         )
 
     def _evolve(self):

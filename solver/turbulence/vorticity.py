@@ -57,7 +57,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool, cores: bool = False) 
     - ``curl``: omega_normal = curl(G L^-1) (Eq. 3 with the kernel-gradient correction, solver/turbulence/normal.py);
     - ``ssv``: div tau (Eq. 13) and omega_small = |div tau| curl u' (Eq. 11), tau and u' from the SSV filter;
     - ``cores``: each scale's confinement weight chi (solver/turbulence/confinement.py) from G L^-1 (normal) and
-      grad u' / M (small).
+      grad u' / M (small), with chi_U's floor ``vorticity_floor`` = epsilon / H (0: no bound).
     """
 
     def walk(
@@ -78,6 +78,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool, cores: bool = False) 
         weight_normal: wp.array(dtype=float),
         weight_small: wp.array(dtype=float),
         numerical_viscosity: float,
+        vorticity_floor: float,
     ):
         i = wp.tid()
         xi = x[i]
@@ -132,11 +133,11 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool, cores: bool = False) 
             a = corrected_gradient(grad_u, moment)
             omega_normal[i] = curl_of_gradient(a)
             if wp.static(cores):
-                weight_normal[i] = confinement_weight(a, p, numerical_viscosity)
+                weight_normal[i] = confinement_weight(a, p, numerical_viscosity, vorticity_floor)
         if wp.static(ssv):
             omega_small[i] = small_scale_vorticity(div * p.gradient_scale, curl_up * p.gradient_scale)  # exact for linear fields on the rest lattice
             if wp.static(cores):
-                weight_small[i] = confinement_weight(grad_up * p.gradient_scale, p, numerical_viscosity)
+                weight_small[i] = confinement_weight(grad_up * p.gradient_scale, p, numerical_viscosity, vorticity_floor)
 
     return range_safe(wp.kernel(walk, module="unique"))
 
