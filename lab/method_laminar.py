@@ -1,7 +1,7 @@
 """The paper's method on laminar known answers: plane Poiseuille (20 layers, Re 20) and the 2D Taylor-Green vortex (Re 100,
 L/40), conventional against the full method with Eq. 6 everywhere (as the paper writes it) and on vortex cores (CPU).
 
-    python lab/method_laminar.py docs/benchmarks/cpu/method_laminar.json
+    python lab/method_laminar.py docs/benchmarks/cpu/method_laminar.json [--variants conventional,everywhere,vortex_cores,vortex_cores_unbounded]
 
 The full method is the dam break's: Hermite u_t, k_N = 1, k_S = 0.05, k_L = 0.5, epsilon = 0.1. Prints each row; writes
 every row with the commit. The method issue's target: each error within 2 points of the conventional solver's.
@@ -21,17 +21,19 @@ from turbsph.pipelines import validation as v
 REPO = Path(__file__).resolve().parents[1]
 METHOD = ["turbulence.hermite=true", "turbulence.epsilon=0.1", "turbulence.normal.k=1.0", "turbulence.small.k=0.05", "turbulence.large.k=0.5"]
 VARIANTS = {"conventional": [], "method, Eq. 6 everywhere": METHOD + ['turbulence.confine="everywhere"'],
-            "method, vortex cores": METHOD + ['turbulence.confine="vortex_cores"']}
+            "method, vortex cores": METHOD + ['turbulence.confine="vortex_cores"'],
+            "method, vortex cores, no rotation-speed bound": METHOD + ['turbulence.confine="vortex_cores"', "turbulence.rotation_speed_bound=false"]}
+SHORT = dict(zip(("conventional", "everywhere", "vortex_cores", "vortex_cores_unbounded"), VARIANTS))
 
 
-def main(out: str) -> None:
+def main(out: str, names=("conventional", "everywhere", "vortex_cores")) -> None:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=REPO).stdout.strip()
     dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, cwd=REPO).stdout.strip())
     rows = []
     n = 40
     d = 1.0 / n
     tgv = [f"particles.spacing={d!r}", f"domain.hi=[1.0, 1.0, {5 * d!r}]", f"fluid_blocks.0.hi=[1.0, 1.0, {5 * d!r}]", "output.frame_rate=10"]
-    for name, overrides in VARIANTS.items():
+    for name, overrides in ((SHORT[k], VARIANTS[SHORT[k]]) for k in names):
         t0 = time.perf_counter()
         r = v.run_poiseuille(v.poiseuille_overrides(0.05) + overrides, warmup=True)
         rows.append({"case": "poiseuille 20 layers", "variant": name, "l2_end": r["l2_end"], "umax_error_end": r["umax_error_end"],
@@ -50,4 +52,10 @@ def main(out: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "method_laminar.json")
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out", nargs="?", default="method_laminar.json")
+    ap.add_argument("--variants", default="conventional,everywhere,vortex_cores", help=f"comma-separated, of {', '.join(SHORT)}")
+    a = ap.parse_args()
+    main(a.out, a.variants.split(","))
