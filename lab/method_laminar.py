@@ -22,8 +22,12 @@ REPO = Path(__file__).resolve().parents[1]
 METHOD = ["turbulence.hermite=true", "turbulence.epsilon=0.1", "turbulence.normal.k=1.0", "turbulence.small.k=0.05", "turbulence.large.k=0.5"]
 VARIANTS = {"conventional": [], "method, Eq. 6 everywhere": METHOD + ['turbulence.confine="everywhere"'],
             "method, vortex cores": METHOD + ['turbulence.confine="vortex_cores"'],
-            "method, vortex cores, no rotation-speed bound": METHOD + ['turbulence.confine="vortex_cores"', "turbulence.rotation_speed_bound=false"]}
-SHORT = dict(zip(("conventional", "everywhere", "vortex_cores", "vortex_cores_unbounded"), VARIANTS))
+            "method, vortex cores, no rotation-speed bound": METHOD + ['turbulence.confine="vortex_cores"', "turbulence.rotation_speed_bound=false"],
+            "Hermite only": ["turbulence.hermite=true"],
+            "normal scale only (k_N 1)": ["turbulence.epsilon=0.1", "turbulence.normal.k=1.0"],
+            "small scale only (k_S 0.05)": ["turbulence.epsilon=0.1", "turbulence.small.k=0.05"],
+            "large scale only (k_L 0.5)": ["turbulence.epsilon=0.1", "turbulence.large.k=0.5"]}
+SHORT = dict(zip(("conventional", "everywhere", "vortex_cores", "vortex_cores_unbounded", "hermite_only", "normal_only", "small_only", "large_only"), VARIANTS))
 
 
 def main(out: str, names=("conventional", "everywhere", "vortex_cores")) -> None:
