@@ -35,7 +35,8 @@ from turbsph.solver.turbulence.vorticity import vorticity_walk
 REPO = Path(__file__).resolve().parents[1]
 CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.normal.k=0", "turbulence.small.k=0"]
 VARIANTS = {"conventional": CONVENTIONAL, "everywhere": ['turbulence.confine="everywhere"'], "vortex_cores": ['turbulence.confine="vortex_cores"'],
-            "vortex_cores_unbounded": ['turbulence.confine="vortex_cores"', "turbulence.rotation_speed_bound=false"]}
+            "vortex_cores_unbounded": ['turbulence.confine="vortex_cores"', "turbulence.rotation_speed_bound=false"],
+            "no_small_scale": ['turbulence.confine="vortex_cores"', "turbulence.small.k=0"]}
 
 
 def overrides(name: str) -> list[str]:
