@@ -9,7 +9,7 @@ Four groups, every number into the record with the machine and the commit:
   lattice    a fully periodic 24^3 lattice (H = 2d) carrying u = (sin k y, 0, 0) for k = 1..12 (the box is 2 pi):
              the amplitude of u' from each form, whose exact continuous value is alpha (1 - T(k));
   dam_break  the 24k dam break (sample_scenes/dam_break.toml, conventional) run to --dam-time, then both forms on the
-             same state: relative L2 difference of u', tau, div tau and omega_S (Eq. 11) over all particles, and the
+             same state: relative L2 difference of u', tau and omega_S (Eq. 11; it carries |div tau|) over all particles, and the
              correlation of omega_S;
   cost       each form's launch on that state, alternated --repeats times (ms per call, one CPU thread per launch).
 """
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import platform
 import subprocess
 import sys
@@ -32,7 +31,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 from turbsph.solver.scene import load_scene  # noqa: E402
 from turbsph.solver.simulation import Simulation  # noqa: E402
-from turbsph.solver.turbulence.ssv import ssv_filter_first_pass, ssv_filter_last_pass, ssv_filter_middle_pass, ssv_filter_velocity  # noqa: E402
+from turbsph.solver.turbulence.ssv import ssv_filter_velocity, three_pass_filter  # noqa: E402
 from turbsph.solver.turbulence.vorticity import vorticity_walk  # noqa: E402
 
 SCENES = REPO / "sample_scenes"
@@ -94,15 +93,12 @@ def filters(sim, he: float, form: str, out: dict) -> None:
         wp.launch(ssv_filter_velocity, n, inputs=[sim.fluid_nb.grid.view, s.x, s.u, sim.params, sim.fluid_nb.use_images, he, ALPHA,
                                                   out["up"], out["tau"]], device="cpu")
     else:
-        first, second = out["means"]
-        lists, R = sim.fluid_nb.lists, 0.5 * he
-        wp.launch(ssv_filter_first_pass, n, inputs=[s.x, s.u, lists, sim.params, R, *first], device="cpu")
-        wp.launch(ssv_filter_middle_pass, n, inputs=[s.x, lists, sim.params, R, *first, *second], device="cpu")
-        wp.launch(ssv_filter_last_pass, n, inputs=[s.x, s.u, lists, sim.params, R, ALPHA, *second, out["up"], out["tau"]], device="cpu")
+        three_pass_filter(lambda kernel, dim, inputs: wp.launch(kernel, dim, inputs=inputs, device="cpu"), n, s.x, s.u, sim.fluid_nb.lists,
+                          sim.params, 0.5 * he, ALPHA, out["means"], out["up"], out["tau"])
 
 
 def evaluate(sim, form: str) -> dict:
-    """u', tau (the filter), div tau and omega_S (the fused walk) of one form on the current state, as numpy."""
+    """u', tau (the filter) and omega_S (the fused walk: |div tau| curl u', Eq. 11) of one form on the current state, as numpy."""
     cap, n = sim.state.capacity, sim.state.count
     z3 = lambda: wp.zeros(cap, dtype=wp.vec3, device="cpu")  # noqa: E731
     out = {"up": z3(), "tau": wp.zeros(cap, dtype=wp.mat33, device="cpu"), "w": z3(), "means": [[z3(), z3(), z3()], [z3(), z3(), z3()]]}
@@ -112,9 +108,7 @@ def evaluate(sim, form: str) -> dict:
               inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, b.x, b.psi, b.velocity, b.lists, sim.params,
                       out["tau"], out["up"], None, None, out["w"], None, None, 0.0, 0.0], device="cpu")
     r = {k: out[k].numpy()[:n].astype(np.float64) for k in ("up", "tau", "w")}
-    wm = np.linalg.norm(r["w"], axis=1)
-    # omega_S = |div tau| curl u' (Eq. 11): |div tau| = |omega_S| / |curl u'| is not recoverable; report omega_S and its size
-    r["w_mag"] = wm
+    r["w_mag"] = np.linalg.norm(r["w"], axis=1)
     return r
 
 

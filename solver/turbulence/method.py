@@ -21,7 +21,7 @@ import warp as wp
 
 from .hermite import velocity_at_t
 from .evolution import ScaleState
-from .ssv import ssv_filter_first_pass, ssv_filter_last_pass, ssv_filter_middle_pass, ssv_filter_velocity
+from .ssv import ssv_filter_velocity, three_pass_filter
 from .vorticity import SCALES, apply_external_force, confine_walk, evolve_walk, vorticity_walk
 
 
@@ -150,11 +150,8 @@ class TurbulenceMethod:
         s = self.state
         alpha = self.cfg.small.alpha
         if self.pass_filter:
-            radius, lists = 0.5 * self.filter_radius, self.fluid.lists
-            first, second = self.filter_means
-            self.launch(ssv_filter_first_pass, s.count, [s.x, s.u, lists, self.params, radius, *first])
-            self.launch(ssv_filter_middle_pass, s.count, [s.x, lists, self.params, radius, *first, *second])
-            self.launch(ssv_filter_last_pass, s.count, [s.x, s.u, lists, self.params, radius, alpha, *second, self.u_prime, self.tau])
+            three_pass_filter(self.launch, s.count, s.x, s.u, self.fluid.lists, self.params, 0.5 * self.filter_radius, alpha, self.filter_means,
+                              self.u_prime, self.tau)
             return
         grid, im = self.fluid.grid.view, self.fluid.use_images
         self.launch(ssv_filter_velocity, s.count, [grid, s.x, s.u, self.params, im, self.filter_radius, alpha, self.u_prime, self.tau])

@@ -10,8 +10,8 @@ The filter has two forms (``turbulence.small.filter``):
 - ``"three_pass"`` (default): the same filter as three Shepard passes over the H neighbour lists, each with the
   weight K(r) = (1 - (r / R)^2)^(3/2), R = h_e / 2. The passes convolve K with itself; the composite's second
   moment is 3 R^2 / 8 per axis against S(h_e)'s h_e^2 / 11 (+3 %), and the u' it leaves of a sine wave lies within
-  +4.0 / -0.8 % of the direct filter's on the rest lattice and within 2.8 % in the continuum, at every resolved
-  wavelength (lab/ssv_filter.py, docs/benchmarks/cpu/ssv_filter.json). About 3 x 33 neighbour reads instead of
+  +4.0 / -1.9 % of the direct filter's on the rest lattice (+3.9 / -3.3 % along a diagonal) and within 3.1 % in the
+  continuum, at every resolved wavelength (lab/ssv_filter.py, docs/benchmarks/cpu/ssv_filter.json). About 3 x 33 neighbour reads instead of
   about 550 candidates. Two passes cannot match: a weight that vanishes at R = H reaches at most 0.33 H^2 on the
   lattice (d = H / 2) against 0.36.
 The divergence and the curl of u' are pair terms of the fused H walk (solver/turbulence/vorticity.py).
@@ -223,3 +223,12 @@ def div_tau_pair(tau_i: wp.mat33, tau_j: wp.mat33, volume_j: float, grad: wp.vec
 def small_scale_vorticity(div_tau: wp.vec3, curl_u_prime: wp.vec3) -> wp.vec3:
     """Eq. 11: omega^S = |div tau| curl u'."""
     return wp.length(div_tau) * curl_u_prime
+
+
+def three_pass_filter(launch, n: int, x, vel, lists, params, pass_radius: float, alpha: float, means, u_prime, tau) -> None:
+    """The three-pass form of Eq. 10 on n particles: ``means`` holds two passes' (u, diag u u^T, upper u u^T) arrays,
+    ping-ponged; writes u' and tau. ``launch(kernel, dim, inputs)`` runs one kernel (solver/passes.py's Launcher)."""
+    first, second = means
+    launch(ssv_filter_first_pass, n, [x, vel, lists, params, pass_radius, *first])
+    launch(ssv_filter_middle_pass, n, [x, lists, params, pass_radius, *first, *second])
+    launch(ssv_filter_last_pass, n, [x, vel, lists, params, pass_radius, alpha, *second, u_prime, tau])
