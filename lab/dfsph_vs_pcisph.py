@@ -1,9 +1,11 @@
 """DFSPH against PCISPH on the shipped dam break: wall time to 1 s simulated at the same mean compression (CPU).
 
     python lab/dfsph_vs_pcisph.py docs/benchmarks/cpu/dfsph_vs_pcisph.json [--sim-time 1.0] [--cases NAME,...]
+        [--device cpu|cuda] [--particles N] [--warmup]
 
-The 24,000-particle dam break of sample_scenes/dam_break.toml, conventional (Hermite and every scale off), on this
-machine's CPU with every core (range launches). Each case is a set of scene overrides; PCISPH at its defaults is the
+The dam break of sample_scenes/dam_break.toml (24,000 particles, or about N at a finer spacing), conventional (Hermite
+and every scale off), on the CPU with every core (range launches) or on CUDA (step graphs). --warmup runs one frame of
+each case first, untimed, so that kernel compilation and graph capture stay out of the wall time. Each case is a set of scene overrides; PCISPH at its defaults is the
 reference. For every frame the density field the solver summed at its last step gives the mean compression
 mean_i max(rho_i / rho0 - 1, 0) over the fluid and the peak rho / rho0; the table reports their means and maxima over
 the frames, wall and CPU seconds, steps, mean step and iterations per step. The issue's comparison is the wall time of
@@ -45,10 +47,12 @@ CASES = {
 }
 
 
-def run_case(name: str, sim_time: float) -> dict:
-    scene = load_scene(REPO / "sample_scenes" / "dam_break.toml", [*CONVENTIONAL, *CASES[name]])
+def run_case(name: str, sim_time: float, device: str = "cpu", spacing_override: list[str] | None = None, warmup: bool = False) -> dict:
+    scene = load_scene(REPO / "sample_scenes" / "dam_break.toml", [*CONVENTIONAL, *CASES[name], *(spacing_override or [])])
     frames = max(1, round(sim_time * scene.output.frame_rate))
-    sim = Simulation(scene, device="cpu")
+    if warmup:
+        Simulation(scene, device=device).advance_frame()
+    sim = Simulation(scene, device=device)
     rho0 = sim.model.rest_density
     mean_compression, peak = [], []
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -65,7 +69,7 @@ def run_case(name: str, sim_time: float) -> dict:
     speed = sim.frame().point_data["speed"]
     steps = max(sim.stats.steps, 1)
     return {
-        "case": name, "tree": str(REPO), "overrides": CASES[name], "status": status, "particles": sim.particle_count, "frames": len(peak),
+        "case": name, "tree": str(REPO), "device": device, "overrides": CASES[name], "status": status, "particles": sim.particle_count, "frames": len(peak),
         "sim_time_s": float(sim.time), "steps": sim.step_count, "mean_dt_ms": 1e3 * float(sim.time) / max(sim.step_count, 1),
         "iterations_per_step": sim.stats.pressure_iterations / steps, "wall_s": wall, "cpu_s": cpu,
         "wall_s_per_sim_s": wall / max(float(sim.time), 1e-9),
@@ -76,15 +80,31 @@ def run_case(name: str, sim_time: float) -> dict:
     }
 
 
+def _gpu_name() -> str | None:
+    import warp as wp
+    try:
+        return wp.get_device("cuda").name
+    except Exception:
+        return None
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out")
     ap.add_argument("--sim-time", type=float, default=1.0)
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated, run in this order (a name may repeat)")
+    ap.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    ap.add_argument("--particles", default="", help="about this many fluid particles (e.g. 1M) instead of the scene's 24,000")
+    ap.add_argument("--warmup", action="store_true", help="one untimed frame of each case first (compilation, graph capture)")
     args = ap.parse_args()
+    spacing_override = []
+    if args.particles:
+        from turbsph.pipelines.bench.common import parse_count, spacing_for_count
+        spacing, _ = spacing_for_count(REPO / "sample_scenes" / "dam_break.toml", parse_count(args.particles), CONVENTIONAL)
+        spacing_override = [f"particles.spacing={spacing:.6g}"]
     rows = []
     for name in args.cases.split(","):
-        row = run_case(name, args.sim_time)
+        row = run_case(name, args.sim_time, args.device, spacing_override, args.warmup)
         rows.append(row)
         print(f"{name:24s} {row['status']:8.8s} t={row['sim_time_s']:.3f} steps={row['steps']:5d} dt={row['mean_dt_ms']:.3f} ms "
               f"it/step={row['iterations_per_step']:.2f} wall={row['wall_s']:.1f} s cpu={row['cpu_s']:.1f} s "
@@ -95,7 +115,8 @@ def main() -> None:
             r["wall_ratio_to_pcisph"] = r["wall_s_per_sim_s"] / refs[0]["wall_s_per_sim_s"]
     record = {"command": "python lab/dfsph_vs_pcisph.py " + " ".join(sys.argv[1:]), "date": time.strftime("%Y-%m-%d %H:%M"),
               "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "python": platform.python_version()},
-              "scene": "sample_scenes/dam_break.toml, conventional", "rows": rows}
+              "device": args.device, "gpu": _gpu_name() if args.device == "cuda" else None,
+              "scene": "sample_scenes/dam_break.toml, conventional" + (f", {spacing_override[0]}" if spacing_override else ""), "rows": rows}
     Path(args.out).write_text(json.dumps(record, indent=1))
     print("wall s per simulated s over the nearest PCISPH run's:", [(r["case"], round(r["wall_ratio_to_pcisph"], 3)) for r in rows if "wall_ratio_to_pcisph" in r])
 
