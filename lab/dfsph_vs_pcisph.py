@@ -6,8 +6,11 @@
 The dam break of sample_scenes/dam_break.toml (24,000 particles, or about N at a finer spacing), conventional (Hermite
 and every scale off), on the CPU with every core (range launches) or on CUDA (step graphs). --warmup runs one frame of
 each case first, untimed, so that kernel compilation and graph capture stay out of the wall time. Each case is a set of scene overrides; PCISPH at its defaults is the
-reference. For every frame the density field the solver summed at its last step gives the mean compression
-mean_i max(rho_i / rho0 - 1, 0) over the fluid and the peak rho / rho0; the table reports their means and maxima over
+reference. For every frame the density field the solver summed (or carried) at its last step gives the mean compression
+mean_i max(rho_i / rho0 - 1, 0) over the fluid and the peak rho / rho0, and the density summed at the frame's positions
+the same two (summed_*: the volume the particles fill, the measure that compares a carried density with a summed one),
+and over the particles with a complete support (at least the start lattice's median neighbour count) the summed
+density's mean and 5th percentile and the carried minus the summed density (interior_per_frame); the table reports their means and maxima over
 the frames, wall and CPU seconds, steps, mean step and iterations per step. The issue's comparison is the wall time of
 a DFSPH case whose mean compression is at or below PCISPH's.
 """
@@ -44,7 +47,26 @@ CASES = {
        for tol, cfl in [("1e-2", 0.4), ("1e-2", 0.6), ("1e-2", 0.8), ("5e-3", 0.8), ("2e-3", 0.8), ("3e-3", 0.8), ("1e-2", 0.5)]},
     "dfsph_default_cfl0.4": ["solver.method=dfsph", "solver.dfsph.warm_start=0.5"],  # the default when the records were made
     "dfsph_tol3e-3_cfl0.8_cold": dfsph(3e-3, 0.8, warm_start=0.0),  # the same at the default warm start, 0
+    "dfsph_default": ["solver.method=dfsph"],
+    # the summed density at the free surface (the default before the surface-carried density)
+    "pcisph_summation": ["solver.method=pcisph", "solver.pcisph.density=summation"],
+    "dfsph_summation_tol3e-3_cfl0.8_cold": [*dfsph(3e-3, 0.8, warm_start=0.0), "solver.dfsph.density=summation"],
 }
+
+
+def summed_density(sim) -> tuple[np.ndarray, np.ndarray]:
+    """rho = sum m W at the current positions (neighbour lists rebuilt; the next step rebuilds them anyway): the volume the
+    particles actually fill, whichever density the solver carries; and each particle's fluid + wall neighbour count."""
+    import warp as wp
+
+    from turbsph.solver.density import compute_density
+
+    s, b, n = sim.state, sim.boundary, sim.state.count
+    sim._neighbors()
+    out = wp.zeros(s.capacity, dtype=float, device=s.device)
+    sim.launch(compute_density, n, [s.x, sim.fluid_nb.lists, b.x, b.psi, b.lists, sim.params, out])
+    counts = sim.fluid_nb.lists.count.numpy()[:n] + b.lists.count.numpy()[:n]
+    return out.numpy()[:n], counts
 
 
 def run_case(name: str, sim_time: float, device: str = "cpu", spacing_override: list[str] | None = None, warmup: bool = False) -> dict:
@@ -54,7 +76,8 @@ def run_case(name: str, sim_time: float, device: str = "cpu", spacing_override: 
         Simulation(scene, device=device).advance_frame()
     sim = Simulation(scene, device=device)
     rho0 = sim.model.rest_density
-    mean_compression, peak = [], []
+    mean_compression, peak, summed_compression, summed_peak, interior = [], [], [], [], []
+    full_count = None
     wall0, cpu0 = time.perf_counter(), time.process_time()
     status = "ok"
     try:
@@ -63,6 +86,16 @@ def run_case(name: str, sim_time: float, device: str = "cpu", spacing_override: 
             rho = sim.frame().point_data["density"] / rho0
             mean_compression.append(float(np.maximum(rho - 1.0, 0.0).mean()))
             peak.append(float(rho.max()))
+            summed, counts = summed_density(sim)
+            summed = summed / rho0
+            summed_compression.append(float(np.maximum(summed - 1.0, 0.0).mean()))
+            summed_peak.append(float(summed.max()))
+            if full_count is None:
+                full_count = int(np.median(counts))  # the start lattice's interior
+            full = counts >= full_count  # a complete support: the summed density is the volume there
+            offset = rho[full] - summed[full]  # carried (or summed) minus summed, in rho0
+            interior.append((float(full.mean()), float(summed[full].mean()), float(np.percentile(summed[full], 5)),
+                             float(offset.mean()), float(np.percentile(offset, 95))))
     except Exception as exc:  # an unstable run: keep what it measured
         status = f"stopped: {str(exc).splitlines()[0]}"
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
@@ -76,6 +109,11 @@ def run_case(name: str, sim_time: float, device: str = "cpu", spacing_override: 
         "mean_compression": float(np.mean(mean_compression)) if mean_compression else None,
         "max_mean_compression": float(np.max(mean_compression)) if mean_compression else None,
         "peak_density_ratio": float(np.max(peak)) if peak else None,
+        "summed_mean_compression": float(np.mean(summed_compression)) if summed_compression else None,
+        "summed_max_mean_compression": float(np.max(summed_compression)) if summed_compression else None,
+        "summed_peak_density_ratio": float(np.max(summed_peak)) if summed_peak else None,
+        "full_support_count": full_count,
+        "interior_per_frame": [dict(zip(("share", "summed_mean", "summed_p5", "offset_mean", "offset_p95"), f)) for f in interior],
         "final_max_speed": float(speed.max()),
     }
 
@@ -108,7 +146,11 @@ def main() -> None:
         rows.append(row)
         print(f"{name:24s} {row['status']:8.8s} t={row['sim_time_s']:.3f} steps={row['steps']:5d} dt={row['mean_dt_ms']:.3f} ms "
               f"it/step={row['iterations_per_step']:.2f} wall={row['wall_s']:.1f} s cpu={row['cpu_s']:.1f} s "
-              f"compression={row['mean_compression']:.5f} peak={row['peak_density_ratio']:.4f} vmax={row['final_max_speed']:.2f}", flush=True)
+              f"compression={row['mean_compression']:.5f} peak={row['peak_density_ratio']:.4f} summed={row['summed_mean_compression']:.5f} "
+              f"summed_peak={row['summed_peak_density_ratio']:.4f} vmax={row['final_max_speed']:.2f}", flush=True)
+        last = row["interior_per_frame"][-1] if row["interior_per_frame"] else {}
+        print(f"{'':24s} full support: share {last.get('share', 0):.3f}, summed mean {last.get('summed_mean', 0):.4f}, p5 "
+              f"{last.get('summed_p5', 0):.4f}; carried - summed mean {last.get('offset_mean', 0):.4f}, p95 {last.get('offset_p95', 0):.4f}")
     for k, r in enumerate(rows):  # against the PCISPH run next to it in time (this VM drifts by 20 % within an hour)
         refs = [q for q in rows[:k][::-1] + rows[k + 1:] if q["case"] == "pcisph"]
         if refs and r["case"] != "pcisph":

@@ -51,6 +51,68 @@ def compute_density(
     rho[i] = density_at(i, x[i], x, fluid, bx, bpsi, bnd, p)
 
 
+SURFACE_FIRST_MOMENT = wp.constant(0.5)  # |sum V grad W| H above which a support counts as cut by a free surface
+SPLASH_NEIGHBORS = wp.constant(6)  # fewer fluid and wall neighbours (self included): a splash (a flat surface's top layer has 18 at H = 2d)
+
+
+@range_safe
+@wp.kernel
+def compute_density_surface_carried(
+    x: wp.array(dtype=wp.vec3),
+    fluid: NeighborList,
+    bx: wp.array(dtype=wp.vec3),
+    bpsi: wp.array(dtype=float),
+    bnd: NeighborList,
+    p: SphParams,
+    offset: wp.array(dtype=float),
+    rho: wp.array(dtype=float),
+):
+    """The summed density s_i = sum m W (as :func:`compute_density`), but where a free surface cuts the support the
+    carried one, rho_i = s_i + o_i (``density = "surface_carried"`` of PCISPH and DFSPH): o_i = max(rho0 - s_i, 0) when
+    the particle comes to the surface (so it starts there at rest density), then unchanged while it stays (so its
+    density changes as the sum does: it is carried along the particle's path), and 0 inside the fluid.
+
+    A free surface cuts the support where |sum_j V_j grad W_ij + sum_b V_b grad W_ib| H > 0.5 (V = m / rho0, psi_b / rho0;
+    about 1 on the top layer of a flat surface of the rest lattice, 0 inside it and beside walls that continue it). There
+    the sum falls short of rho0 with no expansion (0.88 rho0 on that top layer), so the summed density gives the layer no
+    pressure and nothing holds its particles apart sideways: still water churns (docs/method.md). Carried along the
+    particle's path, the top layer starts at rho0 and keeps what a squeeze added, so the solve pushes it back to where it
+    was. o_i is fixed on arrival, not a running maximum of the deficit: a surface particle that stretched (a crest) and
+    then came back would otherwise carry the stretch as compression. A particle with fewer than 6 neighbours (a splash)
+    carries nothing.
+    """
+    i = wp.tid()
+    xi = x[i]
+    total = float(0.0)
+    first_moment = wp.vec3(0.0)
+    k = int(0)
+    k_end = fluid.count[i]
+    while k < k_end:
+        j = fluid.index[i, k]
+        d = pair_vector(xi, x[j], p)
+        total += p.mass * sph_w(wp.length(d), p.support, p.kernel)
+        if j != i:
+            first_moment += p.mass * sph_grad_w(d, p.support, p.kernel)
+        k += 1
+    k = int(0)
+    k_end = bnd.count[i]
+    while k < k_end:
+        b = bnd.index[i, k]
+        d = pair_vector(xi, bx[b], p)
+        total += bpsi[b] * sph_w(wp.length(d), p.support, p.kernel)
+        first_moment += bpsi[b] * sph_grad_w(d, p.support, p.kernel)
+        k += 1
+    used = total
+    carried_offset = float(0.0)
+    if fluid.count[i] + bnd.count[i] >= SPLASH_NEIGHBORS and wp.length(first_moment) * p.support > SURFACE_FIRST_MOMENT * p.rest_density:
+        carried_offset = offset[i]
+        if carried_offset <= 0.0:  # new to the surface (or never short of rho0 there): it starts at rest density
+            carried_offset = wp.max(p.rest_density - total, 0.0)
+        used = total + carried_offset
+    offset[i] = carried_offset
+    rho[i] = used
+
+
 @wp.kernel
 def compute_boundary_psi(
     bx: wp.array(dtype=wp.vec3),

@@ -208,8 +208,7 @@ class WCSPHSettings:
 
     def __post_init__(self):
         if self.density_diffusion is not None:
-            _check(0.0 <= self.density_diffusion <= 1.0, "density_diffusion", f"must be in [0, 1], got {self.density_diffusion}")
-            _check(self.density == "continuity" or self.density_diffusion == 0.0, "density_diffusion",
+                _check(self.density == "continuity" or self.density_diffusion == 0.0, "density_diffusion",
                    "acts on the continuity equation: set density = \"continuity\" or leave density_diffusion out")
         if self.speed_of_sound is not None:
             _check(self.speed_of_sound > 0, "speed_of_sound", f"must be positive, got {self.speed_of_sound}")
@@ -238,6 +237,10 @@ class PCISPHSettings:
     min_iterations: int = field(default=3, metadata=_doc("iterations always run, >= 1"))
     max_iterations: int = field(default=50, metadata=_doc("iteration cap, >= min_iterations"))
     clamp_negative_pressure: bool = field(default=True, metadata=_doc("p = max(p, 0): needed at free surfaces; false for periodic flows"))
+    density: Literal["summation", "surface_carried"] = field(
+        default="surface_carried",
+        metadata=_doc("the density the solve predicts from: summation (rho = sum m W; deficient at a free surface, where the top layer then carries no pressure and still water churns) or surface_carried (the sum, but where a free surface cuts a particle's support the density it carried along its path from rho0, floored at rho0: the top layer keeps its rest density, so squeezing it meets pressure; docs/method.md)"),
+    )
 
     def __post_init__(self):
         _check(1e-5 <= self.max_density_error <= 0.2, "max_density_error", f"must be in [1e-5, 0.2], got {self.max_density_error}")
@@ -257,6 +260,10 @@ class DFSPHSettings:
         default=0.001, metadata=_doc("target mean compression rate of the divergence solve, a fraction of rho0 per time step; 1e-5..0.1")
     )
     divergence_solve: bool = field(default=True, metadata=_doc("run the divergence-free solve (Algorithm 2 of Bender & Koschier 2017)"))
+    density: Literal["summation", "surface_carried"] = field(
+        default="surface_carried",
+        metadata=_doc("the density the solves start from: summation (rho = sum m W every step, Bender & Koschier; deficient at a free surface, where the top layer then carries no pressure and still water churns) or surface_carried (the sum, but where a free surface cuts a particle's support the density it carried along its path from rho0, floored at rho0: the top layer keeps its rest density, so squeezing it meets pressure; docs/method.md)"),
+    )
     min_iterations: int = field(default=2, metadata=_doc("density-solve iterations always run, >= 1"))
     max_iterations: int = field(default=100, metadata=_doc("iteration cap of each solve, >= min_iterations"))
     warm_start: float = field(

@@ -28,7 +28,7 @@ import warp as wp
 from . import graph as graphs
 from .advection import StepControl, apply_shift, choose_time_step, drift, extrapolate_velocity, kick, particle_shift
 from .boundary import Boundary
-from .density import compute_density
+from .density import compute_density, compute_density_surface_carried
 from .emitter import ParticleSources, required_capacity
 from .frame import Frame, PendingFrame
 from .health import HealthCheck, SimulationError, nonfinite_frame_message
@@ -256,7 +256,11 @@ class Simulation:
 
     def _density(self):
         s, b = self.state, self.boundary
-        self.launch(compute_density, s.count, [s.x, self.fluid_nb.lists, b.x, b.psi, b.lists, self.params, s.rho])
+        offset = self.pressure.surface_offset
+        if offset is None:
+            self.launch(compute_density, s.count, [s.x, self.fluid_nb.lists, b.x, b.psi, b.lists, self.params, s.rho])
+        else:  # PCISPH or DFSPH with density = "surface_carried"
+            self.launch(compute_density_surface_carried, s.count, [s.x, self.fluid_nb.lists, b.x, b.psi, b.lists, self.params, offset, s.rho])
 
     def _extrapolate(self):
         s = self.state
@@ -358,7 +362,11 @@ class Simulation:
                 if t >= target:
                     break
                 if emitting:
+                    before = self.state.count
                     self.sources.emit_due(t, self.model.rest_density)
+                    if self.state.count > before:  # the new particles carry nothing of the slots' earlier occupants
+                        for arr in self.pressure.carried_arrays().values():
+                            arr[before:self.state.count].zero_()
                 if self._graph_step():
                     graph_steps += 1
                 else:

@@ -194,13 +194,14 @@ def test_round_trip_with_the_full_turbulence_method(tmp_path):
 
 
 def test_round_trip_with_dfsph_keeps_its_warm_start(tmp_path):
-    """DFSPH carries its warm starts between steps: a resumed run is bitwise the uninterrupted one only if they
-    are checkpointed (broken on purpose: left out of the state dict; the frames after the resume differed)."""
+    """DFSPH carries its warm starts and its surface-carried density's offset between steps: a resumed run is bitwise
+    the uninterrupted one only if they are checkpointed (broken on purpose: the warm starts left out of the state dict;
+    the frames after the resume differed; the offset left out: the same, for PCISPH's quick scene too)."""
     from turbsph.solver.scene import load_scene
 
     scene = load_scene(QUICK, ["particles.spacing=0.04", "output.frames=4", "solver.method=dfsph"])
     a, b, ref, got = _continue_from_checkpoint(scene, tmp_path, checkpoint_at=2, frames=4)
-    assert set(a.pressure.carried_arrays()) == {"stored_density", "stored_divergence"}
+    assert set(a.pressure.carried_arrays()) == {"stored_density", "stored_divergence", "surface_offset"}
     for fa, fb in zip(ref, got):
         assert _frames_equal(fa, fb), fa.index
 

@@ -334,16 +334,21 @@ class DFSPHSolver:
         self.grad_boundary_sum = z3()
         self.loops = {}
         self.last = (0, 0.0, 0.0)  # density solve: iterations, mean and peak residual
-        self.last_divergence = (0, 0.0)
+        self.surface_offset = z1() if self.cfg.density == "surface_carried" else None  # o_i of solver/density.py's surface-carried density
 
     @staticmethod
     def bytes_per_particle(scene) -> int:
-        """factor, kappa, source, residual, two warm starts; a_np, a_p, v*, the walls' sum; the cached V grad W of both lists' slots."""
-        return 6 * 4 + 4 * 12 + 2 * 12 * list_capacity(scene.particles.support_factor)  # Model.neighbor_capacity, from the scene
+        """factor, kappa, source, residual, two warm starts, the surface offset; a_np, a_p, v*, the walls' sum; the cached V grad W
+        of both lists' slots."""
+        return 7 * 4 + 4 * 12 + 2 * 12 * list_capacity(scene.particles.support_factor)  # Model.neighbor_capacity, from the scene
 
     def carried_arrays(self) -> dict:
-        """The warm starts (kappa dt^2, kappa^v dt): carried between steps, permuted with the particles, checkpointed."""
-        return {"stored_density": self.stored_density, "stored_divergence": self.stored_divergence}
+        """The warm starts (kappa dt^2, kappa^v dt) and the surface-carried density's offset: carried between steps,
+        permuted with the particles, checkpointed."""
+        out = {"stored_density": self.stored_density, "stored_divergence": self.stored_divergence}
+        if self.surface_offset is not None:
+            out["surface_offset"] = self.surface_offset
+        return out
 
     @staticmethod
     def initial_positions(scene, model, x):
@@ -366,6 +371,7 @@ class DFSPHSolver:
 
     def initial_pressure(self) -> None:
         """DFSPH starts from zero pressure."""
+
 
     def enable_device_loop(self) -> None:
         dev = self.state.device

@@ -44,16 +44,21 @@ def correct_pressure(
     delta_dt2: float,
     dt: wp.array(dtype=float),
     clamp_negative: int,
+    use_offset: int,
+    offset: wp.array(dtype=float),
     rho_pred: wp.array(dtype=float),
     pressure: wp.array(dtype=float),
 ):
-    """rho*, then p += delta (rho* - rho0).
+    """rho*, then p += delta (rho* - rho0); with ``use_offset`` rho* carries the step's surface offset o_i
+    (``solver.pcisph.density = "surface_carried"``, solver/density.py ``compute_density_surface_carried``).
 
     The convergence measure over rho* is a separate reduction (solver/reductions.py
     ``compression_stats``): one atomic per particle here serialised on one address.
     """
     i = wp.tid()
     rho = density_at(i, x_pred[i], x_pred, fluid, bx, bpsi, bnd, p)
+    if use_offset != 0:
+        rho += offset[i]
     rho_pred[i] = wp.max(rho, 0.5 * p.rest_density)
     err = rho - p.rest_density
     h = dt[0]
@@ -145,14 +150,16 @@ class PCISPHSolver:
         self.error_stats = wp.zeros(2, dtype=float, device=dev)
         self.iteration = self.keep_iterating = self.totals = None
         self.last = (0, 0.0, 0.0)  # iterations, mean and peak compression of the last solve
+        self.surface_offset = wp.zeros(n, dtype=float, device=dev) if self.cfg.density == "surface_carried" else None
 
     @staticmethod
     def bytes_per_particle(scene) -> int:
-        return 40  # x*, rho*, a_np, a_p
+        return 40 + (4 if scene.solver.pcisph.density == "surface_carried" else 0)  # x*, rho*, a_np, a_p; the surface offset
 
     def carried_arrays(self) -> dict:
-        """Per-particle state this solver carries between steps: none (it starts every solve from zero)."""
-        return {}
+        """Per-particle state this solver carries between steps: the surface-carried density's offset where the scene
+        asks for it (each solve starts from zero pressure)."""
+        return {} if self.surface_offset is None else {"surface_offset": self.surface_offset}
 
     @staticmethod
     def initial_positions(scene, model, x):
@@ -201,7 +208,9 @@ class PCISPHSolver:
         self.error_stats.zero_()
         self.launch(predict_positions, n, [s.x, s.v_half, self.accel_np, self.accel_p, s.dt, self.x_pred])
         self.launch(correct_pressure, n,
-                    [self.x_pred, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp, self.rho_pred, s.pressure])
+                    [self.x_pred, self.fluid.lists, b.x, b.psi, b.lists, self.params, self.model.pcisph_delta_dt2, s.dt, clamp,
+                     0 if self.surface_offset is None else 1, self.rho_pred if self.surface_offset is None else self.surface_offset,
+                     self.rho_pred, s.pressure])
         self.reducer.compression_stats(self.rho_pred, n, self.model.rest_density, self.error_stats)
         b.update_pressure(self.launch, s.x, self.rho_pred, s.pressure, self.params, self.cfg.clamp_negative_pressure)
         self.launch(self.pressure_kernel, n, [s.x, self.rho_pred, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.lists, self.params, self.accel_p])

@@ -51,6 +51,7 @@ class WCSPHSolver:
     """
 
     name = "wcsph"
+    surface_offset = None  # no surface-carried density (solver/density.py): the continuity density keeps the surface's pressure
 
     def __init__(self, scene, model, *, state, params, fluid, boundary, reducer, launch, stats, viscosity_in_forces: bool, external=None):
         self.viscosity_in_forces = viscosity_in_forces  # the force pass carries the viscosity (and the wall velocity it needs)
