@@ -64,13 +64,16 @@ def compute_density_surface_carried(
     bpsi: wp.array(dtype=float),
     bnd: NeighborList,
     p: SphParams,
+    max_offset: float,
     offset: wp.array(dtype=float),
     rho: wp.array(dtype=float),
 ):
     """The summed density s_i = sum m W (as :func:`compute_density`), but where a free surface cuts the support the
-    carried one, rho_i = s_i + o_i (``density = "surface_carried"`` of PCISPH and DFSPH): o_i = max(rho0 - s_i, 0) when
-    the particle comes to the surface (so it starts there at rest density), then unchanged while it stays (so its
-    density changes as the sum does: it is carried along the particle's path), and 0 inside the fluid.
+    carried one, rho_i = s_i + o_i (``density = "surface_carried"`` of PCISPH and DFSPH): o_i = min(max(rho0 - s_i, 0),
+    ``max_offset``) when the particle comes to the surface (so it starts there at rest density), then unchanged while it
+    stays (so its density changes as the sum does: it is carried along the particle's path), and 0 inside the fluid.
+    ``max_offset`` is twice a flat surface's shortfall (Model.surface_deficit, 0.124 rho0 for Wendland C2 at H = 2d): a
+    splash that lands with a few neighbours is not given the rest density it would need most of a support to reach.
 
     A free surface cuts the support where |sum_j V_j grad W_ij + sum_b V_b grad W_ib| H > 0.5 (V = m / rho0, psi_b / rho0;
     about 1 on the top layer of a flat surface of the rest lattice, 0 inside it and beside walls that continue it). There
@@ -107,7 +110,7 @@ def compute_density_surface_carried(
     if fluid.count[i] + bnd.count[i] >= SPLASH_NEIGHBORS and wp.length(first_moment) * p.support > SURFACE_FIRST_MOMENT * p.rest_density:
         carried_offset = offset[i]
         if carried_offset <= 0.0:  # new to the surface (or never short of rho0 there): it starts at rest density
-            carried_offset = wp.max(p.rest_density - total, 0.0)
+            carried_offset = wp.min(wp.max(p.rest_density - total, 0.0), max_offset)
         used = total + carried_offset
     offset[i] = carried_offset
     rho[i] = used

@@ -75,6 +75,7 @@ class Model:
     kernel: str = "wendland_c2"  # particles.kernel
     gradient_moment: float = 1.0  # M = -sum_j V_j (x_j - x_i)_y (grad W)_y on the rest lattice (1.020 cubic, 0.950 Wendland at H = 2d)
     viscosity_moment: float = 1.0  # the bare SPH viscosity's share of nu in shear on the rest lattice (kernels.shear_viscosity_moment)
+    surface_deficit: float = 0.0  # 1 - (sum over the half lattice y <= 0) / (the full sum): the summed density's shortfall on a flat free surface (0.124 Wendland at H = 2d)
 
     @property
     def gradient_scale(self) -> float:
@@ -92,6 +93,8 @@ class Model:
         mass = rho0 / wsum  # an interior lattice particle has exactly rho0
         grads = sph_grad_w_np(offsets, H, kernel)
         moment = float(-(offsets[:, 1] * grads[:, 1]).sum() / wsum)
+        half = offsets[:, 1] <= 1e-9 * d
+        deficit = 1.0 - float(sph_w_np(np.linalg.norm(offsets[half], axis=1), H, kernel).sum()) / wsum
         sum_grad = grads.sum(axis=0)
         sum_grad_sq = float((grads * grads).sum())
         # PCISPH's predicted density response to a pressure, through the pressure force as the solver applies it (x 1/M)
@@ -117,6 +120,7 @@ class Model:
             kernel=kernel,
             gradient_moment=moment,
             viscosity_moment=shear_viscosity_moment(d, H, kernel),
+            surface_deficit=deficit,
         )
 
     def params(self) -> SphParams:

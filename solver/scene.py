@@ -238,8 +238,8 @@ class PCISPHSettings:
     max_iterations: int = field(default=50, metadata=_doc("iteration cap, >= min_iterations"))
     clamp_negative_pressure: bool = field(default=True, metadata=_doc("p = max(p, 0): needed at free surfaces; false for periodic flows"))
     density: Literal["summation", "surface_carried"] = field(
-        default="surface_carried",
-        metadata=_doc("the density the solve predicts from: summation (rho = sum m W; deficient at a free surface, where the top layer then carries no pressure and still water churns) or surface_carried (the sum, but where a free surface cuts a particle's support the density it carried along its path from rho0, floored at rho0: the top layer keeps its rest density, so squeezing it meets pressure; docs/method.md)"),
+        default="summation",
+        metadata=_doc("the density the solve predicts from: summation (rho = sum m W; deficient at a free surface, where the top layer then carries no pressure and still water churns) or surface_carried (the sum, but where a free surface cuts a particle's support the density it carried along its path from rho0: the top layer keeps its rest density, so squeezing it meets pressure and still water stays still; for still and slowly moving water: a jet from an emitter, whose support fills as it is emitted, is pushed apart; refused with emitters; docs/method.md)"),
     )
 
     def __post_init__(self):
@@ -261,8 +261,8 @@ class DFSPHSettings:
     )
     divergence_solve: bool = field(default=True, metadata=_doc("run the divergence-free solve (Algorithm 2 of Bender & Koschier 2017)"))
     density: Literal["summation", "surface_carried"] = field(
-        default="surface_carried",
-        metadata=_doc("the density the solves start from: summation (rho = sum m W every step, Bender & Koschier; deficient at a free surface, where the top layer then carries no pressure and still water churns) or surface_carried (the sum, but where a free surface cuts a particle's support the density it carried along its path from rho0, floored at rho0: the top layer keeps its rest density, so squeezing it meets pressure; docs/method.md)"),
+        default="summation",
+        metadata=_doc("the density the solves start from: summation (rho = sum m W every step, Bender & Koschier; deficient at a free surface, where the top layer then carries no pressure and still water churns) or surface_carried (the sum, but where a free surface cuts a particle's support the density it carried along its path from rho0: the top layer keeps its rest density, so squeezing it meets pressure and still water stays still; for still and slowly moving water: a jet from an emitter, whose support fills as it is emitted, is pushed apart; refused with emitters; docs/method.md)"),
     )
     min_iterations: int = field(default=2, metadata=_doc("density-solve iterations always run, >= 1"))
     max_iterations: int = field(default=100, metadata=_doc("iteration cap of each solve, >= min_iterations"))
@@ -572,6 +572,11 @@ class Scene:
                    "applies only to flows without a free surface (fluid blocks that fill the domain, no emitters); this scene's "
                    f"fluid fills {100 * filled:.1f} % of the domain{' and has emitters' if self.emitters else ''}: "
                    "at a free surface the shifting pushes particles out of the water (set it to 0)")
+        method = self.solver.method
+        if method in ("pcisph", "dfsph") and getattr(self.solver, method).density == "surface_carried":
+            _check(not self.emitters, f"solver.{method}.density",
+                   "surface_carried does not apply with emitters: an emitted jet's support fills as it is emitted and the carried "
+                   "density takes that for compression, which pushes the jet apart; use \"summation\"")
         for i, f in enumerate(self.output.fields):
             _check(f in OUTPUT_FIELDS, f"output.fields.{i}", f"unknown field {f!r}; known: {', '.join(OUTPUT_FIELDS)}")
         for i, ob in enumerate(self.obstacles):

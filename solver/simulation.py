@@ -260,7 +260,8 @@ class Simulation:
         if offset is None:
             self.launch(compute_density, s.count, [s.x, self.fluid_nb.lists, b.x, b.psi, b.lists, self.params, s.rho])
         else:  # PCISPH or DFSPH with density = "surface_carried"
-            self.launch(compute_density_surface_carried, s.count, [s.x, self.fluid_nb.lists, b.x, b.psi, b.lists, self.params, offset, s.rho])
+            max_offset = 2.0 * self.model.surface_deficit * self.model.rest_density  # twice a flat free surface's shortfall
+            self.launch(compute_density_surface_carried, s.count, [s.x, self.fluid_nb.lists, b.x, b.psi, b.lists, self.params, max_offset, offset, s.rho])
 
     def _extrapolate(self):
         s = self.state

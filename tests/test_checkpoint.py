@@ -194,12 +194,12 @@ def test_round_trip_with_the_full_turbulence_method(tmp_path):
 
 
 def test_round_trip_with_dfsph_keeps_its_warm_start(tmp_path):
-    """DFSPH carries its warm starts and its surface-carried density's offset between steps: a resumed run is bitwise
-    the uninterrupted one only if they are checkpointed (broken on purpose: the warm starts left out of the state dict;
-    the frames after the resume differed; the offset left out: the same, for PCISPH's quick scene too)."""
+    """DFSPH carries its warm starts and, on the surface-carried density, its offset between steps: a resumed run is
+    bitwise the uninterrupted one only if they are checkpointed (broken on purpose: the warm starts left out of the
+    state dict; the frames after the resume differed; the offset left out on loading: the same)."""
     from turbsph.solver.scene import load_scene
 
-    scene = load_scene(QUICK, ["particles.spacing=0.04", "output.frames=4", "solver.method=dfsph"])
+    scene = load_scene(QUICK, ["particles.spacing=0.04", "output.frames=4", "solver.method=dfsph", "solver.dfsph.density=surface_carried"])
     a, b, ref, got = _continue_from_checkpoint(scene, tmp_path, checkpoint_at=2, frames=4)
     assert set(a.pressure.carried_arrays()) == {"stored_density", "stored_divergence", "surface_offset"}
     for fa, fb in zip(ref, got):

@@ -80,3 +80,13 @@ def _summed(sim: Simulation, i: int) -> float:
     out = wp.zeros(s.capacity, dtype=float, device=s.device)
     sim.launch(compute_density, s.count, [s.x, sim.fluid_nb.lists, b.x, b.psi, b.lists, sim.params, out])
     return float(out.numpy()[i])
+
+
+def test_emitters_refuse_the_surface_carried_density():
+    """An emitted jet's support fills as it is emitted, which the carried density takes for compression (measured: the
+    stream's jet front at 3 m/s against 1.5, a particle at 53 m/s by frame 24): a one-line scene error instead."""
+    from turbsph.solver.scene import SceneError
+
+    with pytest.raises(SceneError, match="solver.pcisph.density.*emitters"):
+        load_scene(SCENES / "stream.toml", ["solver.pcisph.density=surface_carried"])
+    load_scene(SCENES / "stream.toml", ["solver.pcisph.density=summation"])
