@@ -239,7 +239,7 @@ class PCISPHSettings:
     clamp_negative_pressure: bool = field(default=True, metadata=_doc("p = max(p, 0): needed at free surfaces; false for periodic flows"))
     density: Literal["summation", "surface_carried"] = field(
         default="summation",
-        metadata=_doc("the density the solve predicts from: summation (rho = sum m W; deficient at a free surface, where the top layer then carries no pressure and still water churns) or surface_carried (the sum, but where a free surface cuts a particle's support the density it carried along its path from rho0: the top layer keeps its rest density, so squeezing it meets pressure and still water stays still; for still and slowly moving water: a jet from an emitter, whose support fills as it is emitted, is pushed apart; refused with emitters; docs/method.md)"),
+        metadata=_doc("the density the solve predicts from: summation (rho = sum m W; deficient at a free surface, where the top layer then carries no pressure and still water churns) or surface_carried (the sum, but where a free surface cuts a particle's support the density it carried along its path from rho0: the top layer keeps its rest density, so squeezing it meets pressure and still water stays still; for still and slowly moving water: a jet from an emitter, whose support fills as it is emitted, is pushed apart, and fluid beside obstacles counts as surface: refused with emitters and obstacles; docs/method.md)"),
     )
 
     def __post_init__(self):
@@ -262,7 +262,7 @@ class DFSPHSettings:
     divergence_solve: bool = field(default=True, metadata=_doc("run the divergence-free solve (Algorithm 2 of Bender & Koschier 2017)"))
     density: Literal["summation", "surface_carried"] = field(
         default="summation",
-        metadata=_doc("the density the solves start from: summation (rho = sum m W every step, Bender & Koschier; deficient at a free surface, where the top layer then carries no pressure and still water churns) or surface_carried (the sum, but where a free surface cuts a particle's support the density it carried along its path from rho0: the top layer keeps its rest density, so squeezing it meets pressure and still water stays still; for still and slowly moving water: a jet from an emitter, whose support fills as it is emitted, is pushed apart; refused with emitters; docs/method.md)"),
+        metadata=_doc("the density the solves start from: summation (rho = sum m W every step, Bender & Koschier; deficient at a free surface, where the top layer then carries no pressure and still water churns) or surface_carried (the sum, but where a free surface cuts a particle's support the density it carried along its path from rho0: the top layer keeps its rest density, so squeezing it meets pressure and still water stays still; for still and slowly moving water: a jet from an emitter, whose support fills as it is emitted, is pushed apart, and fluid beside obstacles counts as surface: refused with emitters and obstacles; docs/method.md)"),
     )
     min_iterations: int = field(default=2, metadata=_doc("density-solve iterations always run, >= 1"))
     max_iterations: int = field(default=100, metadata=_doc("iteration cap of each solve, >= min_iterations"))
@@ -577,6 +577,10 @@ class Scene:
             _check(not self.emitters, f"solver.{method}.density",
                    "surface_carried does not apply with emitters: an emitted jet's support fills as it is emitted and the carried "
                    "density takes that for compression, which pushes the jet apart; use \"summation\"")
+            _check(not self.obstacles, f"solver.{method}.density",
+                   "surface_carried does not apply with obstacles: beside an obstacle's boundary particles the support's first "
+                   "moment does not vanish, so the fluid along it is taken for a free surface and pushed as its sum changes; "
+                   "use \"summation\"")
         for i, f in enumerate(self.output.fields):
             _check(f in OUTPUT_FIELDS, f"output.fields.{i}", f"unknown field {f!r}; known: {', '.join(OUTPUT_FIELDS)}")
         for i, ob in enumerate(self.obstacles):

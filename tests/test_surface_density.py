@@ -82,11 +82,14 @@ def _summed(sim: Simulation, i: int) -> float:
     return float(out.numpy()[i])
 
 
-def test_emitters_refuse_the_surface_carried_density():
+def test_emitters_and_obstacles_refuse_the_surface_carried_density():
     """An emitted jet's support fills as it is emitted, which the carried density takes for compression (measured: the
-    stream's jet front at 3 m/s against 1.5, a particle at 53 m/s by frame 24): a one-line scene error instead."""
+    stream's jet front at 3 m/s against 1.5, a particle at 53 m/s by frame 24); beside obstacles the first moment does
+    not vanish (the quick scene with four obstacles lost a particle through a wall at 0.2 s): one-line scene errors."""
     from turbsph.solver.scene import SceneError
 
     with pytest.raises(SceneError, match="solver.pcisph.density.*emitters"):
         load_scene(SCENES / "stream.toml", ["solver.pcisph.density=surface_carried"])
     load_scene(SCENES / "stream.toml", ["solver.pcisph.density=summation"])
+    with pytest.raises(SceneError, match="solver.dfsph.density.*obstacles"):
+        load_scene(SCENES / "spheric_test2.toml", ["solver.method=dfsph", "solver.dfsph.density=surface_carried"])
