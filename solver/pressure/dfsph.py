@@ -334,13 +334,15 @@ class DFSPHSolver:
         self.grad_boundary_sum = z3()
         self.loops = {}
         self.last = (0, 0.0, 0.0)  # density solve: iterations, mean and peak residual
+        self.last_divergence = (0, 0.0)
         self.surface_offset = z1() if self.cfg.density == "surface_carried" else None  # o_i of solver/density.py's surface-carried density
 
     @staticmethod
     def bytes_per_particle(scene) -> int:
-        """factor, kappa, source, residual, two warm starts, the surface offset; a_np, a_p, v*, the walls' sum; the cached V grad W
-        of both lists' slots."""
-        return 7 * 4 + 4 * 12 + 2 * 12 * list_capacity(scene.particles.support_factor)  # Model.neighbor_capacity, from the scene
+        """factor, kappa, source, residual, two warm starts (and the surface offset); a_np, a_p, v*, the walls' sum; the cached
+        V grad W of both lists' slots."""
+        offset = 4 if scene.solver.dfsph.density == "surface_carried" else 0
+        return 6 * 4 + offset + 4 * 12 + 2 * 12 * list_capacity(scene.particles.support_factor)  # Model.neighbor_capacity, from the scene
 
     def carried_arrays(self) -> dict:
         """The warm starts (kappa dt^2, kappa^v dt) and the surface-carried density's offset: carried between steps,
@@ -371,7 +373,6 @@ class DFSPHSolver:
 
     def initial_pressure(self) -> None:
         """DFSPH starts from zero pressure."""
-
 
     def enable_device_loop(self) -> None:
         dev = self.state.device
