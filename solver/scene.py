@@ -208,7 +208,8 @@ class WCSPHSettings:
 
     def __post_init__(self):
         if self.density_diffusion is not None:
-                _check(self.density == "continuity" or self.density_diffusion == 0.0, "density_diffusion",
+            _check(0.0 <= self.density_diffusion <= 1.0, "density_diffusion", f"must be in [0, 1], got {self.density_diffusion}")
+            _check(self.density == "continuity" or self.density_diffusion == 0.0, "density_diffusion",
                    "acts on the continuity equation: set density = \"continuity\" or leave density_diffusion out")
         if self.speed_of_sound is not None:
             _check(self.speed_of_sound > 0, "speed_of_sound", f"must be positive, got {self.speed_of_sound}")

@@ -363,11 +363,7 @@ class Simulation:
                 if t >= target:
                     break
                 if emitting:
-                    before = self.state.count
                     self.sources.emit_due(t, self.model.rest_density)
-                    if self.state.count > before:  # the new particles carry nothing of the slots' earlier occupants
-                        for arr in self.pressure.carried_arrays().values():
-                            arr[before:self.state.count].zero_()
                 if self._graph_step():
                     graph_steps += 1
                 else:

@@ -251,6 +251,7 @@ def test_scene_path_is_a_folder(tmp_path):
         ("solver.pcisph.min_iterations=2.5", ["solver.pcisph.min_iterations", "integer"]),
         ('name=".."', ["'..'"]),  # valid for the scene schema, impossible as a file name
         ("turbulence.small.filter_radius_factor=2.5", ["turbulence.small.filter", "filter_radius_factor <= 2"]),  # three_pass walks the H lists
+        ("solver.wcsph.density_diffusion=2", ["solver.wcsph.density_diffusion", "must be in [0, 1]"]),  # without the range check: a run
     ],
 )
 def test_bad_override_is_refused(tmp_path, override, needles):
