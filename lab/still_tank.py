@@ -40,11 +40,14 @@ def run(method: str, overrides: list[str]) -> dict:
     d, rho0, g = sim.model.spacing, sim.model.rest_density, 9.81
     rows, t0 = [], time.perf_counter()
     for _ in range(scene.output.frames):
+        steps0, iters0 = sim.step_count, sim.stats.pressure_iterations
         sim.advance_frame()
+        steps = max(sim.step_count - steps0, 1)
         f = sim.frame()
         speed = f.point_data["speed"]
         error = hydrostatic_bulk(f, d, rho0, g)[2]
-        rows.append({"time": f.time, "mean_speed": float(speed.mean()), "max_speed": float(speed.max()), "pressure_error": error})
+        rows.append({"time": f.time, "mean_speed": float(speed.mean()), "max_speed": float(speed.max()), "pressure_error": error,
+                     "steps": steps, "iterations_per_step": (sim.stats.pressure_iterations - iters0) / steps})
     return {"solver": method, "overrides": overrides, "particles": sim.particle_count, "spacing": d, "wall_seconds": time.perf_counter() - t0,
             "steps": sim.step_count, "frames": rows}
 

@@ -224,6 +224,7 @@ def simulation_state_dict(sim) -> dict[str, np.ndarray]:
     for name in s.SCALAR_FIELDS:
         out[f"state.{name}"] = getattr(s, name).numpy().copy()
     out["sim.frame_index"] = np.array(sim.frame_index, dtype=np.int64)
+    out["sim.mid_step"] = np.array(int(sim.mid_step), dtype=np.int64)  # a frame's step is half done (Simulation.advance_frame)
     out["sim.count"] = np.array(n, dtype=np.int64)
     out["sim.capacity"] = np.array(s.capacity, dtype=np.int64)
     out["sim.boundary_sha256"] = np.frombuffer(sim.boundary.sha256(), dtype=np.uint8).copy()
@@ -324,4 +325,6 @@ def load_simulation_state(sim, data) -> None:
     if ik is not None:
         ik.restore(k, int(get("kernels.generations")), centers, volume)
     sim.frame_index = int(get("sim.frame_index"))
+    sim.mid_step = bool(int(data["sim.mid_step"])) if "sim.mid_step" in data.keys() else False  # older checkpoints: whole steps
+    sim._lists_stale = sim.mid_step
     sim.health.reset_overflow()

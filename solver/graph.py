@@ -33,6 +33,7 @@ class GraphRunner:
     state, launch : the simulation's state and launcher.
     top_level : the highest level to try (:data:`GRAPH_FRAME` or :data:`GRAPH_STEP`), or :data:`GRAPH_NONE`.
     step_passes : the step's passes with device-side loops (captured as they are).
+    first_half_count : how many of them make the step's first half (the frames are taken after it).
     build_grid : builds the fluid cell grid (never captured on CUDA).
     overflow_flags : the neighbour searches' overflow flags (the frame loop stops on them).
     key : the launch dimensions a graph bakes in (a tuple), read before each launch.
@@ -40,12 +41,13 @@ class GraphRunner:
     read_totals : folds device-side counters into the host stats (``frame_end`` flag).
     """
 
-    def __init__(self, *, state, launch, top_level: int, step_passes: list, build_grid: Callable[[], None], overflow_flags,
-                 key: Callable[[], tuple], max_steps_per_frame: int, read_totals: Callable[[bool], None], reason=None):
+    def __init__(self, *, state, launch, top_level: int, step_passes: list, first_half_count: int, build_grid: Callable[[], None],
+                 overflow_flags, key: Callable[[], tuple], max_steps_per_frame: int, read_totals: Callable[[bool], None], reason=None):
         self.state, self.launch = state, launch
         self.level = top_level
         self.reason = reason
         self.step_passes = step_passes
+        self.parts = {"step": step_passes, "first_half": step_passes[:first_half_count], "second_half": step_passes[first_half_count:]}
         self.build_grid = build_grid
         self.overflow_flags = list(overflow_flags)
         self.key = key
@@ -70,8 +72,8 @@ class GraphRunner:
         then = "one captured graph per step" if self.level == GRAPH_STEP else "the host loop"
         warnings.warn(f"{self.reason}; running {then} instead", RuntimeWarning, stacklevel=5)
 
-    def _step(self) -> None:
-        for _, run in self.step_passes:
+    def _step(self, part: str = "step") -> None:
+        for _, run in self.parts[part]:
             run()
 
     def _frame_body(self) -> None:
@@ -82,11 +84,12 @@ class GraphRunner:
                     [s.last_step, s.flags, *self.overflow_flags, s.step_count, self.frame_first_step,
                      wp.int64(self.max_steps_per_frame), self.keep_stepping])
 
-    def _capture(self, level: int):
-        """The cached graph of ``level`` for the current launch dimensions, captured on first use (None: cannot).
+    def _capture(self, level: int, part: str = "step"):
+        """The cached graph of ``level`` (of the step's ``part`` at the step level) for the current launch dimensions,
+        captured on first use (None: cannot).
 
         Nothing runs while capturing, so a failed capture changes no state."""
-        key = (level, *self.key())
+        key = (level, part, *self.key())
         graph = self._graphs.get(key)
         if graph is not None:
             return graph
@@ -98,7 +101,7 @@ class GraphRunner:
 
         try:
             with wp.ScopedCapture(device=s.device) as capture:
-                (frame_body if level == GRAPH_FRAME else self._step)()
+                frame_body() if level == GRAPH_FRAME else self._step(part)
         except Exception as err:  # e.g. a driver without conditional graph nodes
             self._downgrade(err, "graph capture")
             return None
@@ -124,13 +127,15 @@ class GraphRunner:
         self._launched.add(self.level)
         return True
 
-    def step(self) -> bool:
-        """One step as the captured step graph, the fluid grid built eagerly first; False: this device cannot
-        (the level went down, nothing ran) - run the host step instead."""
-        graph = self._capture(GRAPH_STEP)
+    def step(self, part: str = "step") -> bool:
+        """One step (or its ``first_half`` or ``second_half``) as a captured graph, the fluid grid built eagerly first
+        where the part queries neighbours; False: this device cannot (the level went down, nothing ran) - run the
+        host passes instead."""
+        graph = self._capture(GRAPH_STEP, part)
         if graph is None:
             return False
-        self.build_grid()
+        if part != "second_half":
+            self.build_grid()
         return self._launch_graph(graph)
 
     def frame(self) -> int | None:

@@ -150,6 +150,8 @@ class Simulation:
         self.snapshot_staging = SnapshotStaging(self.device)
         self.shift = wp.zeros(capacity, dtype=wp.vec3, device=self.device) if scene.solver.particle_shifting > 0.0 else None
         self.passes: list[Pass] = self._build_passes()
+        self.mid_step = False  # the first half of the step from the current time has run: frames are taken here
+        self._lists_stale = False  # neighbour lists not built at the current positions (after a checkpoint's load)
         self.graphs = self._graph_runner(graph)
         # density and pressure of the initial state, so frame 0 carries real fields
         self._neighbors()
@@ -182,7 +184,8 @@ class Simulation:
             step_passes = self._build_passes(device_loops=True)
         ik = self.turbulence.kernels
         return graphs.GraphRunner(
-            state=self.state, launch=self.launch, top_level=level, step_passes=step_passes, build_grid=self._build_grid,
+            state=self.state, launch=self.launch, top_level=level, step_passes=step_passes, first_half_count=self._first_half_count(),
+            build_grid=self._build_grid,
             overflow_flags=[self.fluid_nb.overflow, self.boundary.overflow],
             key=lambda: (self.state.count, ik.count if ik is not None else 0),
             max_steps_per_frame=int(min(self.scene.output.frame_dt / self.scene.solver.min_dt + 16, 2**40)),
@@ -209,6 +212,11 @@ class Simulation:
         return excess
 
     # ------------------------------------------------------------------ the step
+
+    def _first_half_count(self) -> int:
+        """How many of :attr:`passes` make the step's first half (to u_t and the forces at x_t; frames are taken after
+        it); the rest (the continuity density, the drift, the shifting) move the particles to t + dt."""
+        return len(self.passes) - len(self.pressure.before_drift_passes()) - (2 if self.shift is not None else 1)
 
     def _build_passes(self, device_loops: bool = False) -> list[Pass]:
         """The step as named passes (the paper's Figure 1); ``device_loops``: the graph path's variant.
@@ -287,19 +295,48 @@ class Simulation:
         self.launch(particle_shift, s.count, [s.x, self.fluid_nb.lists, self.params, self.scene.solver.particle_shifting, self.shift])
         self.launch(apply_shift, s.count, [s.x, self.shift, self.params])
 
-    def step(self) -> None:
-        """One time step on the host loop: every pass of :attr:`passes` in order (no host synchronisation except
-        PCISPH's convergence test)."""
+    def _run_passes(self, passes) -> None:
         if self.profile:
-            for name, run in self.passes:
+            for name, run in passes:
                 t0 = time.perf_counter()
                 run()
                 wp.synchronize_device(self.device)
                 self.stats.pass_seconds[name] = self.stats.pass_seconds.get(name, 0.0) + time.perf_counter() - t0
         else:
-            for _, run in self.passes:
+            for _, run in passes:
                 run()
+
+    def step(self) -> None:
+        """One time step on the host loop: every pass of :attr:`passes` in order (no host synchronisation except
+        PCISPH's convergence test). Where a frame left the step half done (:attr:`mid_step`), its second half."""
+        if self.mid_step:
+            self._finish_step()
+            return
+        self._run_passes(self.passes)
         self.stats.steps += 1
+
+    def _begin_step(self) -> None:
+        """The first half of the step from the current time (to u_t, the forces and the densities at x_t): the frame
+        taken now sees the Hermite u_t (Section 3.2) and the fields of the frame's positions."""
+        if self._graphs_ready(graphs.GRAPH_STEP) and self.graphs.step("first_half"):
+            self.pressure.read_device_totals(False)  # its solve's iterations, into this frame's counters
+        else:
+            self._run_passes(self.passes[: self._first_half_count()])
+        self.mid_step = True
+
+    def _finish_step(self) -> None:
+        """The second half of the step :meth:`_begin_step` began: the continuity density, the drift, the shifting."""
+        if self._lists_stale:  # after a checkpoint's load: the shifting and the continuity rate walk the lists
+            if self.shift is not None or self.pressure.before_drift_passes():
+                self._neighbors()
+            self._lists_stale = False
+        if not (self._graphs_ready(graphs.GRAPH_STEP) and self.graphs.step("second_half")):
+            self._run_passes(self.passes[self._first_half_count():])
+        self.mid_step = False
+        self.stats.steps += 1
+
+    def _graphs_ready(self, level: int) -> bool:
+        return self.graphs.level == level and self.graphs.kernels_loaded
 
     def _graph_step(self) -> bool:
         """One captured step where the graph path can run one now (False: run :meth:`step`)."""
@@ -309,10 +346,13 @@ class Simulation:
         return True
 
     def run_steps(self, count: int) -> None:
-        """``count`` steps with no frame bookkeeping (benchmarks): captured steps replayed on the graph path."""
+        """``count`` steps with no frame bookkeeping (benchmarks): captured steps replayed on the graph path (a step a
+        frame left half done counts as one)."""
         on_graph, graph_steps = True, 0
         for _ in range(count):
-            if on_graph and self._graph_step():
+            if self.mid_step:
+                self._finish_step()
+            elif on_graph and self._graph_step():
                 graph_steps += 1
             else:
                 on_graph = False
@@ -348,22 +388,32 @@ class Simulation:
         """Simulated time [s] (one host read)."""
         return float(self.state.sim_time.numpy()[0])
 
+    def _begin_frame(self, index: int) -> None:
+        """Before the steps of frame ``index`` + 1: its end time, the cell sort, the turbulence's per-frame work."""
+        self.state.frame_end.assign(np.array([(index + 1) * self.scene.output.frame_dt], dtype=np.float64))
+        if self.sort_every > 0 and index % self.sort_every == 0:
+            self.sort_particles()
+        self.turbulence.start_frame(index)
+
     def advance_frame(self) -> None:
-        """Step until the next output time (frame_index + 1) / frame_rate, then check the run's health."""
+        """Step to the next output time (frame_index + 1) / frame_rate, check the run's health, then begin the next
+        step (its first half: :meth:`_begin_step`), so that the frame taken now holds u_t, rho and p at its positions.
+
+        The sequence of passes is that of whole steps: the next call finishes that step first."""
         t0 = time.perf_counter()
         target = (self.frame_index + 1) * self.scene.output.frame_dt
-        self.state.frame_end.assign(np.array([target], dtype=np.float64))
-        if self.sort_every > 0 and self.frame_index % self.sort_every == 0:
-            self.sort_particles()
-        self.turbulence.start_frame(self.frame_index)
+        if self.mid_step:
+            self._finish_step()
+        else:
+            self._begin_frame(self.frame_index)
+        emitting = bool(self.sources.sources)
         whole_frame = None
-        if self.graphs.level == graphs.GRAPH_FRAME and self.graphs.kernels_loaded:
+        if self.time < target and self.graphs.level == graphs.GRAPH_FRAME and self.graphs.kernels_loaded:
             whole_frame = self.graphs.frame()
         if whole_frame is not None:
             self.stats.steps += whole_frame
         else:  # step by step: captured steps where the step level runs, else the host loop
             graph_steps, guard = 0, 0
-            emitting = bool(self.sources.sources)
             while True:
                 t = self.time
                 if t >= target:
@@ -384,6 +434,10 @@ class Simulation:
         if self.sources.removes:
             self.sources.remove_outflow(margin=self.model.support)
         self.frame_index += 1
+        self._begin_frame(self.frame_index)
+        if emitting:
+            self.sources.emit_due(self.time, self.model.rest_density)
+        self._begin_step()
         self.stats.wall_seconds += time.perf_counter() - t0
 
     def _ensure_reorder(self) -> ParticleReorder:
@@ -402,7 +456,8 @@ class Simulation:
         self.reorder.sort_by_cell(self.fluid_nb.grid, self.state.count)
 
     def frame(self) -> Frame:
-        """The current state as host arrays (velocity at the frame time, u_t ~ u_{t-1/2} + dt/2 a_{t-1})."""
+        """The current state as host arrays: after :meth:`advance_frame` the fields of the frame time (u_t Hermite where
+        on); between whole steps (the start, after :meth:`step`) u_t ~ u_{t-1/2} + dt/2 a_{t-1}."""
         return self.snapshot().result()
 
     def snapshot(self, timing=None) -> PendingFrame:
@@ -417,7 +472,8 @@ class Simulation:
         dt = float(s.dt.numpy()[0])
         t = self.time
         cfl = self.scene.solver.cfl
-        self.launch(extrapolate_velocity, n, [s.v_half, s.accel_prev, s.dt, s.u])
+        if not self.mid_step:  # between whole steps (the start, or after step()): u_t ~ u_{t-1/2} + dt/2 a_{t-1}
+            self.launch(extrapolate_velocity, n, [s.v_half, s.accel_prev, s.dt, s.u])
         fields = {"x": s.x, "u": s.u, "rho": s.rho, "pressure": s.pressure, "ids": s.ids}
         fields.update({f"vorticity_{name}": arr for name, arr in self.turbulence.output_arrays().items()})
         claim = self.snapshot_staging.copy(fields, n, timing=timing)

@@ -52,6 +52,53 @@ def test_hermite_u_t_is_exact_for_a_linearly_growing_acceleration(speed, gravity
         assert np.abs(got - linear).max() < 1e-7
 
 
+FRAME_METHOD = ["turbulence.hermite=true", "turbulence.normal.k=1", "turbulence.large.k=0", "turbulence.small.k=0", "solver.sort_every=0"]
+
+
+def test_a_frame_holds_the_hermite_u_t_of_the_step_from_its_time():
+    """A frame is taken between the halves of the step from T: its velocity is Eq. 2's u_T from u_{T -+ 1/2} and
+    a_{T-dt}, a_T (where the linear mean exceeds k_u), its positions x_T, and it differs from the linear estimate
+    u_{T-1/2} + dt/2 a_{T-dt} (which frames carried before). Broken on purpose: the snapshot's u_t extrapolation run
+    at every frame (the Hermite check failed by 0.05 m/s)."""
+    # Hermite alone and no viscosity: nothing else changes u_{T+1/2} after u_T is formed (Eq. 6 and, with Hermite on,
+    # the viscosity add their increments to it afterwards)
+    hermite_only = [*FRAME_METHOD, "turbulence.normal.k=0", "fluid.viscosity=0", "boundary.viscosity=0"]
+    sim = Simulation(load_scene(SCENES / "quick.toml", hermite_only), device="cpu")
+    sim.advance_frame()
+    assert sim.mid_step
+    f = sim.frame()
+    s, n = sim.state, sim.particle_count
+    v_minus, v_plus = s.v_half_prev.numpy()[:n].astype(np.float64), s.v_half.numpy()[:n].astype(np.float64)
+    a_prev, a_now = s.accel_prev.numpy()[:n].astype(np.float64), s.accel.numpy()[:n].astype(np.float64)
+    dt, dt_prev = float(s.dt.numpy()[0]), float(s.dt_prev.numpy()[0])
+    linear = 0.5 * (v_minus + v_plus)
+    above = np.linalg.norm(linear, axis=1) > sim.scene.turbulence.hermite_threshold
+    hermite = np.where(above[:, None], linear + dt / 8 * (a_prev - a_now), linear)
+    assert above.mean() > 0.5
+    assert np.abs(f.point_data["velocity"] - hermite).max() < 1e-5  # float32 rounding of speeds ~1 m/s
+    assert np.array_equal(f.positions, s.x.numpy()[:n]) and f.time == sim.time == pytest.approx(sim.scene.output.frame_dt)
+    extrapolated = v_minus + 0.5 * dt_prev * a_prev
+    assert np.abs(f.point_data["velocity"] - extrapolated).max() > 1e-3
+
+
+def test_frames_taken_between_half_steps_leave_the_trajectory_of_whole_steps():
+    """Frames every 0.02 s against whole steps to the same times (step(), frame end set by hand): the positions are
+    bitwise the same. Broken on purpose: advance_frame dropping the pending second half instead of running it
+    (frame 2 differed)."""
+    scene = load_scene(SCENES / "quick.toml", FRAME_METHOD)
+    framed = Simulation(scene, device="cpu")
+    whole = Simulation(scene, device="cpu")
+    for index in range(3):
+        framed.advance_frame()
+        x_framed = framed.frame().positions
+        whole.state.frame_end.assign(np.array([(index + 1) * scene.output.frame_dt], dtype=np.float64))
+        whole.turbulence.start_frame(index)
+        while whole.time < (index + 1) * scene.output.frame_dt:
+            whole.step()
+        assert not whole.mid_step and whole.step_count == framed.step_count
+        assert np.array_equal(x_framed, whole.state.x.numpy()[: whole.particle_count]), index
+
+
 def _sim(extra):
     return Simulation(load_scene(SCENES / "quick.toml", [*BLOCK, *extra]), device="cpu")
 

@@ -55,7 +55,7 @@ def test_sorting_changes_the_order_not_the_flow():
         order = np.argsort(f.point_data["id"])
         frames.append((f.positions[order], f.point_data["velocity"][order], sim.reorder.sorts if sim.reorder else 0))
     (x0, u0, sorts0), (x1, u1, sorts1) = frames
-    assert sorts0 == 0 and sorts1 == 3
+    assert sorts0 == 0 and sorts1 == 4  # frames 1-3, and frame 4's before the first half of its first step (the frame's point)
     assert np.abs(x1 - x0).max() < 1e-5  # m
     assert np.abs(u1 - u0).max() < 1e-3  # m/s (speeds ~2 m/s)
 
