@@ -49,7 +49,7 @@ __all__ = ["Simulation", "SimulationError", "StepStats", "check_block_dim", "def
 
 INITIAL_COMPRESSION_TOLERANCE = 0.02  # warn when fluid starts squeezed by more than this
 #: written into every frame's field data, so a ParaView user finds each field's unit in the file itself
-POINT_FIELD_UNITS = ("velocity [m/s] u at the frame time; speed [m/s]; density [kg/m^3]; pressure [Pa]; id [-] stable particle id; "
+POINT_FIELD_UNITS = ("velocity [m/s] u at the frame time (Hermite, Eq. 2, where turbulence.hermite is on); speed [m/s]; density [kg/m^3]; pressure [Pa]; id [-] stable particle id; "
                      "vorticity_large, vorticity_normal [1/s] the carried vorticity of Eq. 12 (instant kernels, SPH curl); "
                      "vorticity_small [m/s^3] |div tau| curl u' (Eq. 11); *_magnitude: the vector's length in its unit")
 
@@ -574,7 +574,10 @@ class Simulation:
             self.turbulence.kernels.regenerate(self.state.x, self.state.count, seed=seed)
 
     def begin_free_run(self) -> None:
-        """Let :meth:`run_steps` step freely: no frame-time clamp, and this frame's instant kernels in place."""
+        """Let :meth:`run_steps` step freely: no frame-time clamp, and this frame's instant kernels in place (a step a
+        frame left half done is finished first, against the frame end it was begun for)."""
+        if self.mid_step:
+            self._finish_step()
         self.state.frame_end.assign(np.array([1.0e30], dtype=np.float64))
         self.turbulence.start_frame(self.frame_index)
 
