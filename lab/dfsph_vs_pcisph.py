@@ -54,6 +54,9 @@ CASES = {
     "dfsph_surface_tol3e-3_cfl0.8_cold": [*dfsph(3e-3, 0.8, warm_start=0.0), "solver.dfsph.density=surface_carried"],
     "pcisph_summation": ["solver.method=pcisph", "solver.pcisph.density=summation"],
     "dfsph_summation_tol3e-3_cfl0.8_cold": [*dfsph(3e-3, 0.8, warm_start=0.0), "solver.dfsph.density=summation"],
+    # the Chebyshev semi-iteration over the Jacobi steps (solver.dfsph.chebyshev = rho)
+    **{f"dfsph_tol{tol}_cfl0.8_cold_chebyshev{rho}": [*dfsph(float(tol), 0.8, warm_start=0.0), f"solver.dfsph.chebyshev={rho}"]
+       for tol in ("2e-3", "2.5e-3", "3e-3") for rho in ("0.8", "0.9", "0.95")},
 }
 
 

@@ -267,6 +267,11 @@ class DFSPHSettings:
     )
     min_iterations: int = field(default=2, metadata=_doc("density-solve iterations always run, >= 1"))
     max_iterations: int = field(default=100, metadata=_doc("iteration cap of each solve, >= min_iterations"))
+    chebyshev: float = field(
+        default=0.0,
+        metadata=_doc("rho of the Chebyshev semi-iteration over the Jacobi steps of both solves (Wang 2015), the assumed spectral radius "
+                      "of the relaxed Jacobi step, in [0, 1); 0 = plain Jacobi (docs/method.md)"),
+    )
     warm_start: float = field(
         default=0.0,
         metadata=_doc("share of the previous step's kappa each solve starts from where the particle is compressed (Bender & Koschier 2017, "
@@ -278,6 +283,7 @@ class DFSPHSettings:
         _check(1e-5 <= self.max_density_error <= 0.1, "max_density_error", f"must be in [1e-5, 0.1], got {self.max_density_error}")
         _check(1e-5 <= self.max_divergence_error <= 0.1, "max_divergence_error", f"must be in [1e-5, 0.1], got {self.max_divergence_error}")
         _check(0.0 <= self.warm_start <= 1.0, "warm_start", f"must be in [0, 1], got {self.warm_start}")
+        _check(0.0 <= self.chebyshev < 1.0, "chebyshev", f"must be in [0, 1), got {self.chebyshev}")
         _check(self.min_iterations >= 1, "min_iterations", "must be >= 1")
         _check(self.max_iterations >= self.min_iterations, "max_iterations", "must be >= min_iterations")
 

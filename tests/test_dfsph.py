@@ -36,6 +36,31 @@ def test_constant_density_solve_holds_its_tolerance(target):
     assert sim.scene.solver.dfsph.min_iterations <= iterations / steps < sim.scene.solver.dfsph.max_iterations
 
 
+def _first_density_solve(extra):
+    """The still tank's first step under DFSPH at a tight tolerance: (density-solve iterations, pressure of that solve)."""
+    scene = load_scene(SCENES / "hydrostatic.toml", [*DFSPH, "solver.dfsph.max_density_error=2e-5", "solver.dfsph.max_iterations=400",
+                                                     "solver.dfsph.divergence_solve=false", *extra])
+    sim = Simulation(scene, device=DEVICE)
+    sim.begin_free_run()
+    sim.run_steps(1)
+    return sim.pressure.last[0], sim.state.pressure.numpy()[: sim.particle_count].astype(np.float64)
+
+
+def test_the_chebyshev_semi_iteration_reaches_the_jacobi_solution_in_fewer_iterations():
+    """solver.dfsph.chebyshev = 0.9 (Wang 2015) against plain Jacobi on the same solve (the still tank's first step,
+    tolerance 2e-5): the same pressure within 0.5 % of rho0 g H everywhere, in at most 60 % of the iterations (measured
+    2026-12-18: 0.12 %, 122 against 281 iterations). Broken on purpose: the iterate before never stored (kappa^{k-1}
+    stale: the solve diverged, pressure 1e8 rho0 g H off). It guards the fixed point and the gain, not the schedule:
+    the weight 4 / (4 - rho omega) for 4 / (4 - rho^2 omega) still converged (89 iterations, 0.35 %) and passed."""
+    plain_iterations, plain = _first_density_solve([])
+    fast_iterations, fast = _first_density_solve(["solver.dfsph.chebyshev=0.9"])
+    rho_g_h = 1000.0 * 9.81 * 0.4
+    print(plain_iterations, fast_iterations, np.abs(fast - plain).max() / rho_g_h)
+    assert 20 < plain_iterations < 400 and fast_iterations <= 0.6 * plain_iterations
+    assert np.abs(fast - plain).max() < 0.005 * rho_g_h
+    assert plain.max() > 0.5 * rho_g_h  # the solve did build the column's pressure
+
+
 def test_divergence_solve_converges_within_its_tolerance():
     sim = Simulation(load_scene(SCENES / "quick.toml", DFSPH), device=DEVICE)
     tol = sim.scene.solver.dfsph.max_divergence_error
