@@ -36,7 +36,7 @@ class GraphRunner:
     first_half_count : how many of them make the step's first half (the frames are taken after it).
     build_grid : builds the fluid cell grid (never captured on CUDA).
     overflow_flags : the neighbour searches' overflow flags (the frame loop stops on them).
-    key : the launch dimensions a graph bakes in (a tuple), read before each launch.
+    key : the launch dimensions a graph bakes in (a tuple, the particle count first), read before each launch.
     max_steps_per_frame : the frame loop's step guard.
     read_totals : folds device-side counters into the host stats (``frame_end`` flag).
     """
@@ -89,7 +89,8 @@ class GraphRunner:
         captured on first use (None: cannot).
 
         Nothing runs while capturing, so a failed capture changes no state."""
-        key = (level, part, *self.key())
+        dims = self.key()
+        key = (level, part, *(dims[:1] if part == "second_half" else dims))  # the drift and shifting launch over particles only
         graph = self._graphs.get(key)
         if graph is not None:
             return graph
