@@ -469,7 +469,7 @@ class Simulation:
         """
         s, n = self.state, self.state.count
         step = self.step_count  # scalars first: a host read after the copies would wait for them
-        dt = float(s.dt.numpy()[0])
+        dt = float((s.dt_prev if self.mid_step else s.dt).numpy()[0])  # the last whole step's
         t = self.time
         cfl = self.scene.solver.cfl
         if not self.mid_step:  # between whole steps (the start, or after step()): u_t ~ u_{t-1/2} + dt/2 a_{t-1}
