@@ -81,27 +81,11 @@ def drift(
     frame_end: wp.array(dtype=wp.float64),
     last_step: wp.array(dtype=wp.int32),
 ):
-    """x_{t+dt} = x_t + dt u_{t+1/2}; wrap periodic axes; keep a_t as a_{t-1}; health checks.
-
-    A particle the step would carry past a closed domain face is put on the face and loses its velocity into the wall
-    (a safety net for what the wall particles' pressure failed to stop, e.g. fluid driven into the cusp where an
-    obstacle touches the floor; open faces let it out, periodic axes wrap it). Where no particle crosses a face the
-    step is bitwise what it was without it."""
+    """x_{t+dt} = x_t + dt u_{t+1/2}; wrap periodic axes; keep a_t as a_{t-1}; health checks."""
     i = wp.tid()
     h = dt[0]
     v = v_half[i]
     xn = wrap_periodic(x[i] + h * v, p)
-    for a in range(3):
-        if p.periodic[a] == 0.0:
-            if xn[a] < p.domain_lo[a] and p.open_lo[a] == 0.0:
-                xn[a] = p.domain_lo[a]
-                if v[a] < 0.0:
-                    v[a] = 0.0
-            if xn[a] > p.domain_hi[a] and p.open_hi[a] == 0.0:
-                xn[a] = p.domain_hi[a]
-                if v[a] > 0.0:
-                    v[a] = 0.0
-    v_half[i] = v
     x[i] = xn
     accel_prev[i] = accel[i]
     s = wp.length(v)

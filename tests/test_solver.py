@@ -207,36 +207,3 @@ def test_fluid_squeezed_against_an_obstacle_is_reported():
         sim = Simulation(load_scene(SCENES / "quick.toml"), device="cpu")
     assert sim.initial_compression < 0.001
     assert not [c for c in caught if "start compressed" in str(c.message)]
-
-
-@pytest.mark.parametrize("scene_file, open_x_minus", [("quick.toml", False), ("stream.toml", True)])
-def test_the_drift_stops_a_particle_at_a_closed_wall_face(scene_file, open_x_minus):
-    """Particles the step would carry 9 mm through the floor and the -x face, and one in the middle: the first lands on
-    the floor face with no downward velocity and keeps its tangential one; the second the same at a closed -x face,
-    past an open one (the stream's outflow) it goes on; the third moves by dt u exactly. Broken on purpose: the clamp
-    removed from the drift (the first particle ended 9 mm below the floor)."""
-    import warp as wp
-
-    from turbsph.solver.advection import drift
-
-    sim = Simulation(load_scene(SCENES / scene_file), device="cpu")
-    lo = np.array(sim.scene.domain.lo, dtype=np.float32)
-    mid = 0.5 * (lo + np.array(sim.scene.domain.hi, dtype=np.float32))
-    x = np.array([[mid[0], lo[1] + 0.001, mid[2]], [lo[0] + 0.001, mid[1], mid[2]], mid], dtype=np.float32)
-    v = np.array([[0.5, -10.0, 0.25], [-10.0, 0.3, 0.0], [1.0, -2.0, 0.5]], dtype=np.float32)
-    dt = 1.0e-3
-    arr = lambda a: wp.array(a, dtype=wp.vec3, device="cpu")  # noqa: E731
-    xs, vs, acc, acc_prev = arr(x), arr(v), arr(np.zeros_like(x)), arr(np.zeros_like(x))
-    flags = wp.zeros(4, dtype=wp.int32, device="cpu")
-    wp.launch(drift, 3, inputs=[xs, vs, acc, acc_prev, wp.array([dt], dtype=float, device="cpu"), sim.params, flags,
-                                wp.zeros(1, dtype=wp.float64, device="cpu"), wp.zeros(1, dtype=wp.int64, device="cpu"),
-                                wp.ones(1, dtype=wp.float64, device="cpu"), wp.zeros(1, dtype=wp.int32, device="cpu")], device="cpu")
-    xn, vn = xs.numpy(), vs.numpy()
-    assert xn[0, 1] == lo[1] and vn[0, 1] == 0.0
-    assert np.allclose(xn[0, [0, 2]], x[0, [0, 2]] + dt * v[0, [0, 2]]) and np.array_equal(vn[0, [0, 2]], v[0, [0, 2]])
-    if open_x_minus:
-        assert xn[1, 0] == pytest.approx(x[1, 0] + dt * v[1, 0]) and vn[1, 0] == v[1, 0]
-    else:
-        assert xn[1, 0] == lo[0] and vn[1, 0] == 0.0
-    assert np.array_equal(xn[2], x[2] + np.float32(dt) * v[2]) and np.array_equal(vn[2], v[2])
-    assert not flags.numpy().any()
