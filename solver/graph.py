@@ -46,7 +46,6 @@ class GraphRunner:
         self.state, self.launch = state, launch
         self.level = top_level
         self.reason = reason
-        self.step_passes = step_passes
         self.parts = {"step": step_passes, "first_half": step_passes[:first_half_count], "second_half": step_passes[first_half_count:]}
         self.build_grid = build_grid
         self.overflow_flags = list(overflow_flags)

@@ -150,6 +150,9 @@ class Simulation:
         self.snapshot_staging = SnapshotStaging(self.device)
         self.shift = wp.zeros(capacity, dtype=wp.vec3, device=self.device) if scene.solver.particle_shifting > 0.0 else None
         self.passes: list[Pass] = self._build_passes()
+        # the step's first half (to u_t and the forces at x_t; frames are taken after it); the rest (the continuity
+        # density, the drift, the shifting) moves the particles to t + dt
+        self.first_half_count = len(self.passes) - len(self.pressure.before_drift_passes()) - (2 if self.shift is not None else 1)
         self.mid_step = False  # the first half of the step from the current time has run: frames are taken here
         self._lists_stale = False  # neighbour lists not built at the current positions (after a checkpoint's load)
         self.graphs = self._graph_runner(graph)
@@ -184,7 +187,7 @@ class Simulation:
             step_passes = self._build_passes(device_loops=True)
         ik = self.turbulence.kernels
         return graphs.GraphRunner(
-            state=self.state, launch=self.launch, top_level=level, step_passes=step_passes, first_half_count=self._first_half_count(),
+            state=self.state, launch=self.launch, top_level=level, step_passes=step_passes, first_half_count=self.first_half_count,
             build_grid=self._build_grid,
             overflow_flags=[self.fluid_nb.overflow, self.boundary.overflow],
             key=lambda: (self.state.count, ik.count if ik is not None else 0),
@@ -212,11 +215,6 @@ class Simulation:
         return excess
 
     # ------------------------------------------------------------------ the step
-
-    def _first_half_count(self) -> int:
-        """How many of :attr:`passes` make the step's first half (to u_t and the forces at x_t; frames are taken after
-        it); the rest (the continuity density, the drift, the shifting) move the particles to t + dt."""
-        return len(self.passes) - len(self.pressure.before_drift_passes()) - (2 if self.shift is not None else 1)
 
     def _build_passes(self, device_loops: bool = False) -> list[Pass]:
         """The step as named passes (the paper's Figure 1); ``device_loops``: the graph path's variant.
@@ -321,7 +319,7 @@ class Simulation:
         if self._graphs_ready(graphs.GRAPH_STEP) and self.graphs.step("first_half"):
             self.pressure.read_device_totals(False)  # its solve's iterations, into this frame's counters
         else:
-            self._run_passes(self.passes[: self._first_half_count()])
+            self._run_passes(self.passes[: self.first_half_count])
         self.mid_step = True
 
     def _finish_step(self) -> None:
@@ -331,7 +329,7 @@ class Simulation:
                 self._neighbors()
             self._lists_stale = False
         if not (self._graphs_ready(graphs.GRAPH_STEP) and self.graphs.step("second_half")):
-            self._run_passes(self.passes[self._first_half_count():])
+            self._run_passes(self.passes[self.first_half_count:])
         self.mid_step = False
         self.stats.steps += 1
 

@@ -208,13 +208,14 @@ def jacobi_update(
     factor: wp.array(dtype=float),
     dt: wp.array(dtype=float),
     kappa: wp.array(dtype=float),
+    semi_iteration: int,
     chebyshev: wp.array(dtype=float),
     kappa_before: wp.array(dtype=float),
     residual: wp.array(dtype=float),
 ):
     """One Jacobi step, kappa = max(kappa - 0.5 (s - A) alpha / scale, 0). density_solve: s = 1 - rho_adv, A = dt^2 div(a),
-    scale = dt^2; else s = -rate, A = dt div(a), scale = dt. Where ``chebyshev[0]`` (the weight omega of
-    :func:`chebyshev_weight`) is not 1, the step is combined with the iterate before (``kappa_before``) as Wang (2015).
+    scale = dt^2; else s = -rate, A = dt div(a), scale = dt. With ``semi_iteration`` the step is combined with the
+    iterate before (``kappa_before``) by the weight omega = ``chebyshev[0]`` of :func:`chebyshev_weight` (Wang 2015).
 
     ``residual`` receives 1 + |r| (|r| dt for the divergence solve: a density fraction per step, as the
     tolerance), so the reduction's sum of its excess over 1 (solver/reductions.py) is the error sum."""
@@ -233,12 +234,13 @@ def jacobi_update(
     r = wp.min(full, 0.0)
     now = kappa[i]
     jacobi = wp.max(now - JACOBI_RELAXATION * full * factor[i] / scale, 0.0)
-    before = kappa_before[i]
-    kappa_before[i] = now  # (the same array as kappa where the semi-iteration is off: overwritten next)
-    if chebyshev[0] == 1.0:
-        kappa[i] = jacobi
-    else:  # Wang (2015): kappa^{k+1} = max(omega (jacobi - kappa^{k-1}) + kappa^{k-1}, 0)
-        kappa[i] = wp.max(chebyshev[0] * (jacobi - before) + before, 0.0)
+    if semi_iteration != 0:  # Wang (2015): kappa^{k+1} = max(omega (jacobi - kappa^{k-1}) + kappa^{k-1}, 0)
+        before = kappa_before[i]
+        kappa_before[i] = now
+        omega = chebyshev[0]
+        if omega != 1.0:
+            jacobi = wp.max(omega * (jacobi - before) + before, 0.0)
+    kappa[i] = jacobi
     per_step = -r
     if density_solve == 0:
         per_step = -r * h
@@ -313,8 +315,9 @@ class DFSPHSolver:
         z1 = lambda: wp.zeros(n, dtype=float, device=dev)  # noqa: E731
         z3 = lambda: wp.zeros(n, dtype=wp.vec3, device=dev)  # noqa: E731
         self.factor, self.kappa, self.source, self.residual = z1(), z1(), z1(), z1()
+        self.semi_iteration = 1 if self.cfg.chebyshev > 0.0 else 0
         self.chebyshev = wp.zeros(2, dtype=float, device=dev)  # [omega, iterations] of the current solve (chebyshev_weight)
-        self.kappa_before = z1() if self.cfg.chebyshev > 0.0 else self.kappa  # the iterate before (never read where off)
+        self.kappa_before = z1() if self.semi_iteration else self.kappa  # the iterate before (never read where off)
         self.stored_density, self.stored_divergence = z1(), z1()
         self.accel_np, self.accel_p, self.v_star = z3(), z3(), z3()
         self.error_stats = wp.zeros(2, dtype=float, device=dev)
@@ -403,9 +406,10 @@ class DFSPHSolver:
     def _iteration(self, density_solve: int) -> None:
         s, n = self.state, self.state.count
         self._pressure_acceleration(density_solve)
-        self.launch(chebyshev_weight, 1, [self.cfg.chebyshev, self.chebyshev])
-        self.launch(jacobi_update, n, [self.accel_p, *self._args(), self.source, density_solve, self.factor, s.dt, self.kappa, self.chebyshev,
-                                       self.kappa_before, self.residual])
+        if self.semi_iteration:
+            self.launch(chebyshev_weight, 1, [self.cfg.chebyshev, self.chebyshev])
+        self.launch(jacobi_update, n, [self.accel_p, *self._args(), self.source, density_solve, self.factor, s.dt, self.kappa,
+                                       self.semi_iteration, self.chebyshev, self.kappa_before, self.residual])
         self.error_stats.zero_()
         self.reducer.compression_stats(self.residual, n, 1.0, self.error_stats)
 
@@ -414,7 +418,8 @@ class DFSPHSolver:
         n = self.state.count
         cfg = self.cfg
         min_it = cfg.min_iterations if density_solve else 1
-        self.chebyshev.zero_()
+        if self.semi_iteration:
+            self.chebyshev.zero_()
         if device_loops:
             iteration, keep, totals = self.loops["density" if density_solve else "divergence"]
 
