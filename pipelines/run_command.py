@@ -200,7 +200,7 @@ def _run(args, signals: StopSignals) -> int:
             record.surface_series = surface.name
             record.write("done", code, last_good)
         if not args.quiet:
-            print_summary(out, scene, progress, totals, last_good, first, preview)
+            print_summary(out, scene, progress, totals, last_good, first, preview, sim.health.wall_net_total)
     return code
 
 

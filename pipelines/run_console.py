@@ -119,8 +119,10 @@ def print_disk_estimate(out: Path, writers: Sequence, index: int, frames: int) -
     print(line, file=sys.stderr, flush=True)
 
 
-def print_summary(out: Path, scene, progress, totals: RunTotals, last_good: int, first: int, preview: Optional[Path]) -> None:
-    """Wall time, frames, steps, particle-steps/s, disk used, the output and how to open it (stderr)."""
+def print_summary(out: Path, scene, progress, totals: RunTotals, last_good: int, first: int, preview: Optional[Path],
+                  wall_net: int = 0) -> None:
+    """Wall time, frames, steps, particle-steps/s, disk used, the wall net's count where it stopped any, the output and
+    how to open it (stderr)."""
     progress.end_line()
     wall = time.perf_counter() - progress.t_start
     rate = totals.particle_steps / totals.step_seconds if totals.step_seconds > 0 else 0.0
@@ -132,6 +134,9 @@ def print_summary(out: Path, scene, progress, totals: RunTotals, last_good: int,
         f"({rate_text(steps_rate)} steps/s, {rate:.3g} particle-steps/s), {bytes_text(folder_bytes(out))} in {out}",
         file=sys.stderr,
     )
+    if wall_net:
+        print(f"turbsph: the wall net stopped {wall_net:,} particle-steps at a wall's first layer (each frame's count: field "
+              "data wall_net)", file=sys.stderr)
     print(f"turbsph: open it in ParaView: paraview {pvd}", file=sys.stderr)
     if preview is not None:
         print(f"turbsph: preview of frame {last_good}: {preview}", file=sys.stderr)

@@ -136,6 +136,7 @@ class RunRecord:
             "started": self.started,
             "updated": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "exit_code": code,
+            "wall_net_particle_steps": sim.health.wall_net_total,  # what the drift's wall net stopped (solver/advection.py)
         }
         record["obstacle_files"] = self.obstacle_files
         if self.surface_series:

@@ -22,7 +22,9 @@ FLAG_NONFINITE = 0
 FLAG_OUTSIDE = 1
 FLAG_BAD_PARTICLE = 2
 FLAG_DT_COLLAPSE = 3
-FLAG_COUNT = 4
+FLAG_NETTED = 4  # particle-steps the wall net stopped (a running count; an error only past HealthCheck's limit)
+FLAG_NETTED_PARTICLE = 5  # the largest index the net stopped since the count was last read with events
+FLAG_COUNT = 6
 
 
 @wp.func
@@ -81,11 +83,40 @@ def drift(
     frame_end: wp.array(dtype=wp.float64),
     last_step: wp.array(dtype=wp.int32),
 ):
-    """x_{t+dt} = x_t + dt u_{t+1/2}; wrap periodic axes; keep a_t as a_{t-1}; health checks."""
+    """x_{t+dt} = x_t + dt u_{t+1/2}; wrap periodic axes; keep a_t as a_{t-1}; health checks.
+
+    The wall net: a step that would carry a particle past the first wall layer of a closed domain face (half a spacing
+    outside it, ``p.wall_net_depth``) keeps the particle's old coordinate on that axis and drops its velocity into the
+    wall; each such particle-step is counted (``FLAG_NETTED``), and :class:`~solver.health.HealthCheck` stops the run
+    when a frame counts too many. Healthy runs never reach that layer (the walls' pressure holds the fluid within a
+    quarter spacing of the face), so there the step is bitwise what it is without the net. Beyond the escape margin a
+    particle is not netted: it left the domain, and the run stops."""
     i = wp.tid()
     h = dt[0]
     v = v_half[i]
-    xn = wrap_periodic(x[i] + h * v, p)
+    xo = x[i]
+    xn = wrap_periodic(xo + h * v, p)
+    netted = bool(False)
+    past_open_face = bool(False)  # on its way out through an outflow face: no net on any axis
+    for a in range(3):
+        if (xn[a] < p.domain_lo[a] and p.open_lo[a] != 0.0) or (xn[a] > p.domain_hi[a] and p.open_hi[a] != 0.0):
+            past_open_face = True
+    for a in range(3):
+        if p.periodic[a] == 0.0 and not past_open_face:
+            lo = p.domain_lo[a] - p.wall_net_depth
+            hi = p.domain_hi[a] + p.wall_net_depth
+            if p.open_lo[a] == 0.0 and xn[a] < lo and xn[a] >= p.domain_lo[a] - p.escape_margin:
+                xn[a] = xo[a]
+                v[a] = wp.max(v[a], 0.0)
+                netted = True
+            if p.open_hi[a] == 0.0 and xn[a] > hi and xn[a] <= p.domain_hi[a] + p.escape_margin:
+                xn[a] = xo[a]
+                v[a] = wp.min(v[a], 0.0)
+                netted = True
+    if netted:
+        v_half[i] = v
+        wp.atomic_add(flags, FLAG_NETTED, 1)
+        wp.atomic_max(flags, FLAG_NETTED_PARTICLE, i)
     x[i] = xn
     accel_prev[i] = accel[i]
     s = wp.length(v)
@@ -94,16 +125,13 @@ def drift(
         wp.atomic_max(flags, FLAG_BAD_PARTICLE, i)
     else:
         out = bool(False)
-        leaving = bool(False)  # past an open (outflow) face: it is on its way out, whatever the other axes say
         for a in range(3):
             if p.periodic[a] == 0.0:
                 if xn[a] < p.domain_lo[a] - p.escape_margin and p.open_lo[a] == 0.0:
                     out = True
                 if xn[a] > p.domain_hi[a] + p.escape_margin and p.open_hi[a] == 0.0:
                     out = True
-                if (xn[a] < p.domain_lo[a] and p.open_lo[a] != 0.0) or (xn[a] > p.domain_hi[a] and p.open_hi[a] != 0.0):
-                    leaving = True
-        if out and not leaving:
+        if out and not past_open_face:  # past an outflow face it is on its way out, whatever the other axes say
             wp.atomic_add(flags, FLAG_OUTSIDE, 1)
             wp.atomic_max(flags, FLAG_BAD_PARTICLE, i)
     if i == 0:

@@ -295,6 +295,8 @@ def load_simulation_state(sim, data) -> None:
     scalars = {}
     for name in s.SCALAR_FIELDS:
         a, want = get(f"state.{name}"), getattr(s, name)
+        if name == "flags" and a.shape[0] < want.shape[0]:  # a checkpoint from before the wall net's counters
+            a = np.concatenate([a, np.zeros(want.shape[0] - a.shape[0], dtype=a.dtype)])
         if a.shape != tuple(want.shape) or a.dtype != want.numpy().dtype:
             raise ValueError(f"checkpoint scalar {name!r} has shape {a.shape} {a.dtype}, expected {tuple(want.shape)} {want.numpy().dtype}")
         scalars[name] = a
@@ -328,3 +330,4 @@ def load_simulation_state(sim, data) -> None:
     sim.mid_step = bool(int(data["sim.mid_step"])) if "sim.mid_step" in data.keys() else False  # older checkpoints: whole steps
     sim._lists_stale = sim.mid_step
     sim.health.reset_overflow()
+    sim.health.reset_wall_net()

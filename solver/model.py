@@ -42,6 +42,7 @@ class SphParams:
     domain_size: wp.vec3  # [m]
     periodic: wp.vec3  # 1 on periodic axes, 0 elsewhere
     escape_margin: float  # distance beyond a wall face counted as "left the domain" [m]
+    wall_net_depth: float  # depth beyond a closed face (the first wall layer) where the drift's net stops a particle [m]
     open_lo: wp.vec3  # 1 where the lower face of an axis is an outflow
     open_hi: wp.vec3  # 1 where the upper face of an axis is an outflow
     boundary_psi_scale: float  # calibration of Akinci's psi for a single wall layer (see Model)
@@ -142,6 +143,7 @@ class Model:
         p.domain_size = wp.vec3(*(h - l for h, l in zip(self.domain_hi, self.domain_lo)))
         p.periodic = wp.vec3(*(1.0 if f else 0.0 for f in self.periodic))
         p.escape_margin = 2.0 * self.support
+        p.wall_net_depth = 0.5 * self.spacing
         p.open_lo = wp.vec3(*(1.0 if f else 0.0 for f in self.open_lo))
         p.open_hi = wp.vec3(*(1.0 if f else 0.0 for f in self.open_hi))
         p.boundary_psi_scale = self.boundary_psi_scale

@@ -143,6 +143,8 @@ class Simulation:
         self.sound_speed = self.pressure.sound_speed
         self.control = self._step_control()
         self.health = HealthCheck(s, model, scene.solver.cfl, scene.solver.min_dt, [self.fluid_nb.overflow, self.boundary.overflow])
+        self.frame_wall_net = 0  # particle-steps the wall net stopped in the steps to the current frame
+        self.wall_net_warned = False
         self.sort_every = scene.solver.sort_every
         self.reorder = None
         if self.sort_every > 0 or self.sources.removes:
@@ -429,6 +431,7 @@ class Simulation:
                 self.pressure.read_device_totals(True)
         self.graphs.kernels_loaded = True  # the first frame runs on the host loop: every kernel is loaded before any capture
         self.health.check()
+        self._report_wall_net()
         if self.sources.removes:
             self.sources.remove_outflow(margin=self.model.support)
         self.frame_index += 1
@@ -437,6 +440,19 @@ class Simulation:
             self.sources.emit_due(self.time, self.model.rest_density)
         self._begin_step()
         self.stats.wall_seconds += time.perf_counter() - t0
+
+    def _report_wall_net(self) -> None:
+        """The frame's netted particle-steps (solver/advection.py's wall net) into its counters; the run's first ones
+        also as a one-line warning (the walls let fluid through there: a finer spacing or a smaller CFL)."""
+        netted, where = self.health.end_frame()
+        self.stats.wall_net = self.frame_wall_net = netted
+        if netted and not self.wall_net_warned:
+            self.wall_net_warned = True
+            at = f" (the last of them particle {where[0]} at ({where[1][0]:.4g}, {where[1][1]:.4g}, {where[1][2]:.4g}) m)" if where else ""
+            warnings.warn(f"the wall net stopped {netted} particle-steps at a wall's first layer in frame {self.frame_index + 1}{at}: "
+                          "the walls' pressure did not hold the fluid there; the run goes on (each frame's count: field data "
+                          "wall_net; the run's: run.json), or try a finer particles.spacing or a smaller solver.cfl",
+                          RuntimeWarning, stacklevel=3)
 
     def _ensure_reorder(self) -> ParticleReorder:
         """The one permutation path for cell sorting and outflow compaction (allocated on first need)."""
@@ -477,7 +493,7 @@ class Simulation:
         claim = self.snapshot_staging.copy(fields, n, timing=timing)
         m = self.model
         field_data = {"scene": self.scene.name, "solver": self.method, "spacing": m.spacing, "support_radius": m.support,
-                      "particle_mass": m.mass, "dt": dt, "point_field_units": POINT_FIELD_UNITS}
+                      "particle_mass": m.mass, "dt": dt, "wall_net": self.frame_wall_net, "point_field_units": POINT_FIELD_UNITS}
         if self.sources.active:
             field_data.update({"emitted": self.sources.emitted, "removed": self.sources.removed, "capacity": s.capacity})
         index, wanted = self.frame_index, self.scene.output.fields

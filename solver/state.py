@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import warp as wp
+from .advection import FLAG_COUNT
 
 
 class State:
@@ -45,7 +46,7 @@ class State:
         self.dt_prev = wp.zeros(1, dtype=float, device=device)
         self.max_speed = wp.zeros(1, dtype=float, device=device)
         self.max_accel = wp.zeros(1, dtype=float, device=device)
-        self.flags = wp.zeros(4, dtype=wp.int32, device=device)
+        self.flags = wp.zeros(FLAG_COUNT, dtype=wp.int32, device=device)
         self.last_step = wp.zeros(1, dtype=wp.int32, device=device)
 
     def load(self, x: np.ndarray, v: np.ndarray, ids: np.ndarray) -> None:

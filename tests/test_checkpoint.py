@@ -428,3 +428,31 @@ def test_resume_after_a_full_disk_rewrites_both_series_identically(tmp_path, cap
 def _meta_after(tmp_file) -> str:
     with np.load(tmp_file, allow_pickle=False) as npz:
         return npz["meta.json"].tobytes().decode()
+
+
+def test_round_trip_keeps_the_wall_nets_count(tmp_path):
+    """The run's count of netted particle-steps lives in the health flags the checkpoint carries: a restored run counts
+    on from it; a checkpoint from before the net's counters (4 flag slots) loads with the count 0. Broken on purpose:
+    the count not read back on loading (``reset_wall_net`` left out: the restored run reported 0)."""
+    from turbsph.solver.advection import FLAG_COUNT, FLAG_NETTED
+    from turbsph.solver.checkpoint import read_checkpoint, restore_simulation, write_checkpoint
+    from turbsph.solver.scene import load_scene
+    from turbsph.solver.simulation import Simulation
+
+    sim = Simulation(load_scene(QUICK, ["particles.spacing=0.04"]), device="cpu")
+    sim.advance_frame()
+    flags = sim.state.flags.numpy()
+    flags[FLAG_NETTED] = 7  # as if the net had stopped 7 particle-steps
+    sim.state.flags.assign(flags)
+    write_checkpoint(tmp_path, sim)
+    ck = read_checkpoint(tmp_path)
+    assert ck.arrays["state.flags"].shape == (FLAG_COUNT,)
+    restored = restore_simulation(ck, device="cpu")
+    assert restored.health.wall_net_total == 7
+    restored.advance_frame()
+    assert restored.health.wall_net_total == 7 and restored.frame().field_data["wall_net"] == 0
+
+    ck.arrays["state.flags"] = ck.arrays["state.flags"][:4]  # the layout before the net
+    older = restore_simulation(ck, device="cpu")
+    assert older.health.wall_net_total == 0 and older.state.flags.numpy().shape == (FLAG_COUNT,)
+    older.advance_frame()

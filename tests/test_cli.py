@@ -33,11 +33,13 @@ QUICK_TEXT = QUICK.read_text(encoding="utf-8")
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_UNSTABLE = 0, 1, 2, 3
 
 # settings that make the quick dam break blow up within a few frames: WCSPH with
-# a 0.5 m/s sound speed (the falling water soon outruns it) and steps up to 50 ms
+# a 1 m/s sound speed (the falling water soon outruns it) and steps up to 50 ms;
+# the walls stop holding the water in frame 2 (the wall net's count; at 0.5 m/s in frame 1,
+# before any progress line)
 UNSTABLE_SETTINGS = (
     "--set", 'solver.method="wcsph"',
     "--set", "solver.cfl=1.0",
-    "--set", "solver.wcsph.speed_of_sound=0.5",
+    "--set", "solver.wcsph.speed_of_sound=1.0",
     "--set", "solver.max_dt=0.05",
 )
 

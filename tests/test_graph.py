@@ -84,8 +84,9 @@ def test_emitters_keep_the_host_loop():
 
 
 def test_graph_path_stops_on_the_detector_instead_of_looping():
-    # pipelines.bench.stability's detector probe: a sound speed far below the flow speed, a large step
-    probe = ["solver.method=wcsph", "solver.cfl=1.0", "solver.wcsph.speed_of_sound=0.5", "solver.max_dt=0.05"]
+    # a sound speed far below the flow speed and a large step (tests/test_cli.py's unstable settings): the walls stop
+    # holding the water in frame 2 (at 0.5 m/s, the stability bench's probe, already in frame 1, on the host loop)
+    probe = ["solver.method=wcsph", "solver.cfl=1.0", "solver.wcsph.speed_of_sound=1.0", "solver.max_dt=0.05"]
     sim = Simulation(load_scene(SCENES / "quick.toml", probe), device=DEVICE, graph=True)
     with pytest.raises(SimulationError, match="simulation unstable"):
         for _ in range(40):

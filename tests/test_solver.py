@@ -207,3 +207,76 @@ def test_fluid_squeezed_against_an_obstacle_is_reported():
         sim = Simulation(load_scene(SCENES / "quick.toml"), device="cpu")
     assert sim.initial_compression < 0.001
     assert not [c for c in caught if "start compressed" in str(c.message)]
+
+
+@pytest.mark.parametrize("scene_file, open_x_minus", [("quick.toml", False), ("stream.toml", True)])
+def test_the_wall_net_stops_a_particle_at_a_closed_walls_first_layer(scene_file, open_x_minus):
+    """The drift's wall net on particles fired into the walls (dt = 1 ms): one that would land 1.9 spacings below the
+    floor keeps its height, loses its downward velocity and keeps its tangential motion; the same at a closed -x face,
+    while past an open one (the stream's outflow) it goes on, and so does one past the open face that falls below the
+    floor's plane; one carried only a quarter spacing past the floor face (where a healthy run's fluid reaches) and one
+    in the middle move by dt u exactly. Each netted particle-step is counted. Broken on purpose: the net removed from
+    the drift (the first particle ended 1.9 spacings below the floor, the count stayed 0); the open-face exemption
+    removed (the stream's falling outflow particle was netted)."""
+    import warp as wp
+
+    from turbsph.solver.advection import FLAG_COUNT, FLAG_NETTED, FLAG_NETTED_PARTICLE, drift
+
+    sim = Simulation(load_scene(SCENES / scene_file), device="cpu")
+    d = np.float32(sim.model.spacing)
+    lo = np.array(sim.scene.domain.lo, dtype=np.float32)
+    mid = 0.5 * (lo + np.array(sim.scene.domain.hi, dtype=np.float32))
+    dt = np.float32(1.0e-3)
+    x = np.array([[mid[0], lo[1] + 0.1 * d, mid[2]], [lo[0] + 0.1 * d, mid[1], mid[2]], mid,
+                  [mid[0], lo[1] + 0.1 * d, mid[2] + 2 * d], [lo[0] - 3 * d, lo[1] + 0.1 * d, mid[2]]], dtype=np.float32)
+    v = np.array([[0.5, -2.0 * d / dt, 0.25], [-2.0 * d / dt, 0.3, 0.0], [1.0, -2.0, 0.5], [0.0, -0.35 * d / dt, 0.0],
+                  [0.0, -2.0 * d / dt, 0.0]], dtype=np.float32)
+    if not open_x_minus:
+        x, v = x[:4], v[:4]
+    arr = lambda a: wp.array(a, dtype=wp.vec3, device="cpu")  # noqa: E731
+    xs, vs, acc, acc_prev = arr(x), arr(v), arr(np.zeros_like(x)), arr(np.zeros_like(x))
+    flags = wp.zeros(FLAG_COUNT, dtype=wp.int32, device="cpu")
+    wp.launch(drift, len(x), inputs=[xs, vs, acc, acc_prev, wp.array([dt], dtype=float, device="cpu"), sim.params, flags,
+                                     wp.zeros(1, dtype=wp.float64, device="cpu"), wp.zeros(1, dtype=wp.int64, device="cpu"),
+                                     wp.ones(1, dtype=wp.float64, device="cpu"), wp.zeros(1, dtype=wp.int32, device="cpu")], device="cpu")
+    xn, vn, f = xs.numpy(), vs.numpy(), flags.numpy()
+    moved = lambda k: np.array_equal(xn[k], x[k] + dt * v[k]) and np.array_equal(vn[k], v[k])  # noqa: E731
+    assert xn[0, 1] == x[0, 1] and vn[0, 1] == 0.0, (xn[0], vn[0])
+    assert np.array_equal(xn[0, [0, 2]], x[0, [0, 2]] + dt * v[0, [0, 2]]) and np.array_equal(vn[0, [0, 2]], v[0, [0, 2]])
+    assert moved(2) and moved(3)
+    if open_x_minus:
+        assert moved(1) and moved(4)
+        assert f[FLAG_NETTED] == 1 and f[FLAG_NETTED_PARTICLE] == 0, f
+    else:
+        assert xn[1, 0] == x[1, 0] and vn[1, 0] == 0.0 and vn[1, 1] == v[1, 1]
+        assert f[FLAG_NETTED] == 2 and f[FLAG_NETTED_PARTICLE] == 1, f
+    assert not f[:FLAG_NETTED].any(), f
+
+
+def test_a_particle_driven_into_the_floor_is_netted_counted_and_reported():
+    """The quick dam break with one particle of its bottom layer fired at the floor at 20 m/s in a step its CFL did not
+    choose (the speed set after the start's was measured; where the step resolves the impact, even at 200 m/s, the
+    wall's pressure stops the particle above its first layer): the run goes on, no particle gets past the floor's
+    first wall layer, the frame's field data ``wall_net`` and the run's count say how many particle-steps the net
+    stopped, and one warning says where. Broken on purpose: the net removed from the drift (the particle went through
+    the floor: the detector stopped the run at step 64, 0.53 m below it)."""
+    import warnings
+
+    sim = Simulation(load_scene(SCENES / "quick.toml"), device="cpu")
+    n = sim.state.count
+    x = sim.state.x.numpy()[:n]
+    k = int(np.argmin(x[:, 1] + 1e-3 * np.abs(x[:, 0] - x[:, 0].mean())))
+    v = sim.state.v_half.numpy()
+    v[k] = (0.0, -20.0, 0.0)  # after the start's speed was measured: the first step (2 ms) would carry it 2 spacings deep
+    sim.state.v_half.assign(v)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sim.advance_frame()
+        frame = sim.frame()
+        sim.advance_frame()
+    netted = [str(c.message) for c in caught if "wall net" in str(c.message)]
+    assert len(netted) == 1 and "particle" in netted[0] and " m)" in netted[0], netted
+    assert 1 <= frame.field_data["wall_net"] <= 20, frame.field_data["wall_net"]
+    assert sim.health.wall_net_total >= frame.field_data["wall_net"]
+    floor_layer = sim.scene.domain.lo[1] - 0.5 * sim.model.spacing
+    assert sim.state.x.numpy()[:n, 1].min() >= floor_layer

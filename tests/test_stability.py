@@ -118,3 +118,16 @@ def test_an_unclear_detector_message_is_a_failed_case():
     assert bs.detector_failures([unclear], None) == ["pcisph turbulence off at CFL 1: detector"]
     nonfinite = {**sweep, "detector": {**sweep["detector"], "outcome": "non-finite frame", "frames_before_were_finite": False}}
     assert len(bs.detector_failures([nonfinite], None)) == 1
+
+
+def test_walls_that_stop_holding_the_fluid_end_the_run_with_a_clear_message():
+    """WCSPH with a 0.5 m/s sound speed at CFL 1 drives the quick dam break's water into the floor in its first frame:
+    the drift's wall net stops about 250 particle-steps at the floor's first layer in 7 steps, far more than 1 in 1,000
+    of the 3,360 particles a step, and the run ends with the detector's one line saying so, where and when. Broken on
+    purpose: the limit raised a millionfold (the trial ran all its frames and was called stable, the water piled on
+    the floor)."""
+    r = bs.run_trial(['solver.method="wcsph"', "solver.cfl=1.0", "solver.wcsph.speed_of_sound=0.5", "solver.max_dt=0.05"], frames=FRAMES)
+    assert r["outcome"] == "detector", r
+    assert "the walls no longer hold the fluid" in r["message"] and "particle-steps were stopped" in r["message"], r["message"]
+    assert r["message_check"] == {"clear": True, "missing": []}, r
+    assert r["frames_reached"] == 0, r

@@ -97,6 +97,10 @@ OUR_CASES = {
     "ours_dfsph_method": {"label": "turbsph DFSPH + turbulence method", "sets": DFSPH_AT_THEIR_TOLERANCES},
     "ours_dfsph_warm": {"label": "turbsph DFSPH (conventional), warm-started at 0.5 as theirs",
                         "sets": DFSPH_AT_THEIR_TOLERANCES + ["solver.dfsph.warm_start=0.5"] + CONVENTIONAL},
+    "ours_dfsph_chebyshev": {"label": "turbsph DFSPH (conventional), Chebyshev semi-iteration at 0.9",
+                             "sets": DFSPH_AT_THEIR_TOLERANCES + ["solver.dfsph.chebyshev=0.9"] + CONVENTIONAL},
+    "ours_dfsph_chebyshev_method": {"label": "turbsph DFSPH + turbulence method, Chebyshev semi-iteration at 0.9",
+                                    "sets": DFSPH_AT_THEIR_TOLERANCES + ["solver.dfsph.chebyshev=0.9"]},
 }
 # back to back, each pair of like solvers next to each other
 DEFAULT_CASES = ["sph_wcsph", "ours_wcsph", "sph_pcisph", "ours_pcisph", "sph_dfsph", "ours_method"]
@@ -109,6 +113,8 @@ RATIOS = [  # (ours, theirs, what)
     ("ours_dfsph", "sph_dfsph", "DFSPH vs DFSPH (same tolerances)"),
     ("ours_dfsph_warm", "sph_dfsph", "DFSPH vs DFSPH (same tolerances and warm start)"),
     ("ours_dfsph_method", "sph_dfsph", "our DFSPH + method vs their DFSPH"),
+    ("ours_dfsph_chebyshev", "sph_dfsph", "DFSPH vs DFSPH (same tolerances), ours with Chebyshev 0.9"),
+    ("ours_dfsph_chebyshev_method", "sph_dfsph", "our DFSPH + method, Chebyshev 0.9, vs their DFSPH"),
     ("ours_method", "ours_pcisph", "method overhead on CPU (ours / ours)"),
 ]
 EXPLODED_SPEED = 50.0  # m/s: a 0.8 m column falls at about 4 m/s

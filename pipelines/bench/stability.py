@@ -198,11 +198,12 @@ def cfl_sweep(method: str, turbulence: str, *, scene_path=None, frames: int = 15
               energy_tol: float = 0.01, device: str = "cpu", extra: Sequence[str] = (), log=None) -> dict:
     """Largest stable CFL in (0, 1] for one solver and turbulence setting.
 
-    CFL 1 first; if unstable, a scan down by ``scan`` to the first of two stable grid values in a row, then
+    CFL 1 first; unless it and the grid value below it are stable, a scan down by ``scan`` to the first of two stable grid values in a row, then
     bisection between it and the unstable grid value above to ``tol``. The result is the largest stable CFL
     below which every CFL tried was stable; ``stable_above_an_unstable_cfl`` lists stable values found above an
     unstable one (the non-monotone part). ``largest_energy_consistent_cfl``: the largest CFL with every CFL tried up
-    to it stable *and* creating no energy (max E/E0 <= 1 + ``energy_tol``; a stable run can still gain energy).
+    to it stable *and* creating no energy (max E/E0 <= 1 + ``energy_tol``; a stable run can still gain energy);
+    where the largest stable CFL creates energy and nothing below it was tried, a scan down by ``scan`` finds it.
     """
     base = [f'solver.method="{method}"', "solver.max_dt=1.0", *TURBULENCE[turbulence], *extra]
     trials = []
@@ -224,12 +225,13 @@ def cfl_sweep(method: str, turbulence: str, *, scene_path=None, frames: int = 15
     t0 = time.perf_counter()
     lo, hi = 0.0, 1.0
     top = trial(1.0)
-    if top["stable"]:
+    if top["stable"] and (1.0 - scan <= 1e-9 or trial(1.0 - scan)["stable"]):
         lo = 1.0
     else:
-        # Stability is not monotone in the CFL number (measured: PCISPH stable at 0.875, unstable at 0.8), so a plain
-        # bisection over (0, 1] can land on a stable island. Scan down from 1 by `scan` until two grid values in a row
-        # are stable, then bisect between the upper of them and the unstable grid value just above it.
+        # Stability is not monotone in the CFL number (measured: PCISPH stable at 0.875, unstable at 0.8; stable at 1,
+        # unstable at 0.9), so neither CFL 1 alone nor a plain bisection over (0, 1] can be trusted. Scan down from 1
+        # by `scan` until two grid values in a row are stable, then bisect between the upper of them and the unstable
+        # grid value just above it.
         k = 1
         while 1.0 - k * scan > 1e-9:
             cfl = 1.0 - k * scan
@@ -244,6 +246,15 @@ def cfl_sweep(method: str, turbulence: str, *, scene_path=None, frames: int = 15
             else:
                 hi = mid
     largest_stable = lo if lo > 0 else None
+    if largest_stable is not None and energy_consistent_cfl(trials, energy_tol) is None:
+        # stable but creating energy at the limit, with nothing tried below it: scan down by `scan` to the first
+        # stable run that creates none, so that the energy-consistent limit is measured too
+        k = 1
+        while largest_stable - k * scan > 1e-9:
+            r = trial(largest_stable - k * scan)
+            if not r["stable"] or (r["energy_ratio_max"] or 0.0) <= 1.0 + energy_tol:
+                break
+            k += 1
     unstable = sorted((t for t in trials if not t["stable"]), key=lambda t: t["cfl"])
     above = [t for t in unstable if t["cfl"] > lo]
     first_unstable = above[0] if above else (unstable[0] if unstable else None)  # the unstable run just beyond the limit
