@@ -86,8 +86,9 @@ def drift(
     """x_{t+dt} = x_t + dt u_{t+1/2}; wrap periodic axes; keep a_t as a_{t-1}; health checks.
 
     The wall net: a step that would carry a particle past the first wall layer of a closed domain face (half a spacing
-    outside it, ``p.wall_net_depth``) keeps the particle's old coordinate on that axis and drops its velocity into the
-    wall; each such particle-step is counted (``FLAG_NETTED``), and :class:`~solver.health.HealthCheck` stops the run
+    outside it, ``p.wall_net_depth``) further out keeps the particle's old coordinate on that axis and drops its
+    velocity into the wall (one already beyond it, put there by shifting, say, is free to move back in); each such
+    particle-step is counted (``FLAG_NETTED``), and :class:`~solver.health.HealthCheck` stops the run
     when a frame counts too many. Healthy runs never reach that layer (the walls' pressure holds the fluid within a
     quarter spacing of the face), so there the step is bitwise what it is without the net. Beyond the escape margin a
     particle is not netted: it left the domain, and the run stops."""
@@ -105,11 +106,11 @@ def drift(
         if p.periodic[a] == 0.0 and not past_open_face:
             lo = p.domain_lo[a] - p.wall_net_depth
             hi = p.domain_hi[a] + p.wall_net_depth
-            if p.open_lo[a] == 0.0 and xn[a] < lo and xn[a] >= p.domain_lo[a] - p.escape_margin:
+            if p.open_lo[a] == 0.0 and xn[a] < lo and xn[a] < xo[a] and xn[a] >= p.domain_lo[a] - p.escape_margin:
                 xn[a] = xo[a]
                 v[a] = wp.max(v[a], 0.0)
                 netted = True
-            if p.open_hi[a] == 0.0 and xn[a] > hi and xn[a] <= p.domain_hi[a] + p.escape_margin:
+            if p.open_hi[a] == 0.0 and xn[a] > hi and xn[a] > xo[a] and xn[a] <= p.domain_hi[a] + p.escape_margin:
                 xn[a] = xo[a]
                 v[a] = wp.min(v[a], 0.0)
                 netted = True

@@ -331,3 +331,4 @@ def load_simulation_state(sim, data) -> None:
     sim._lists_stale = sim.mid_step
     sim.health.reset_overflow()
     sim.health.reset_wall_net()
+    sim.frame_wall_net = 0

@@ -6,8 +6,9 @@ particle-steps its wall net stopped at a wall's first layer; the neighbour searc
 overflow flag. :class:`HealthCheck` reads them every few steps and at each frame end and turns them
 into a :class:`SimulationError` whose message says what, where, when and what to change. A few
 netted particle-steps in a frame are a reported event (:meth:`HealthCheck.end_frame`); more than
-:data:`WALL_NET_LIMIT` of the fluid's particles a step, over a frame, mean the walls no longer
-hold the fluid, and the run stops.
+:data:`WALL_NET_LIMIT` of the fluid's particles a step, averaged over the frame's steps so far
+(at each check: every 64 steps on the host loop, at the frame's end on a frame graph), mean the
+walls no longer hold the fluid, and the run stops.
 """
 
 from __future__ import annotations
@@ -64,8 +65,9 @@ class HealthCheck:
         return max(WALL_NET_MIN, int(WALL_NET_LIMIT * self.state.count * max(steps, 1)))
 
     def end_frame(self):
-        """After the frame's last check: the particle-steps the wall net stopped in it and where the last of them was
-        ((count, (id, position)) or (0, None)); the next frame counts from here."""
+        """After the frame's last check: the particle-steps the wall net stopped in it and one of the particles it stopped
+        (the largest index), with its position now ((count, (id, position)) or (0, None)); the next frame counts from
+        here."""
         flags = self.last_flags if self.last_flags is not None else self.state.flags.numpy()
         netted = int(flags[FLAG_NETTED]) - self.wall_net_before
         self.wall_net_before = int(flags[FLAG_NETTED])

@@ -72,6 +72,7 @@ class Model:
     periodic: tuple
     open_lo: tuple = (False, False, False)
     open_hi: tuple = (False, False, False)
+    walls: bool = True  # the box's non-periodic faces are sampled as wall particles (domain.walls)
     support_factor: float = 2.0  # H / d
     kernel: str = "wendland_c2"  # particles.kernel
     gradient_moment: float = 1.0  # M = -sum_j V_j (x_j - x_i)_y (grad W)_y on the rest lattice (1.020 cubic, 0.950 Wendland at H = 2d)
@@ -122,6 +123,7 @@ class Model:
             periodic=scene.domain.periodic_mask(),
             open_lo=scene.domain.open_mask()[0],
             open_hi=scene.domain.open_mask()[1],
+            walls=scene.domain.walls,
             support_factor=scene.particles.support_factor,
             kernel=kernel,
             gradient_moment=moment,
@@ -143,7 +145,8 @@ class Model:
         p.domain_size = wp.vec3(*(h - l for h, l in zip(self.domain_hi, self.domain_lo)))
         p.periodic = wp.vec3(*(1.0 if f else 0.0 for f in self.periodic))
         p.escape_margin = 2.0 * self.support
-        p.wall_net_depth = 0.5 * self.spacing
+        # the first wall layer; without walls no net (nothing is there to hold the fluid: beyond the margin it left)
+        p.wall_net_depth = 0.5 * self.spacing if self.walls else 2.0 * p.escape_margin
         p.open_lo = wp.vec3(*(1.0 if f else 0.0 for f in self.open_lo))
         p.open_hi = wp.vec3(*(1.0 if f else 0.0 for f in self.open_hi))
         p.boundary_psi_scale = self.boundary_psi_scale

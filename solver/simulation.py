@@ -445,10 +445,11 @@ class Simulation:
         """The frame's netted particle-steps (solver/advection.py's wall net) into its counters; the run's first ones
         also as a one-line warning (the walls let fluid through there: a finer spacing or a smaller CFL)."""
         netted, where = self.health.end_frame()
-        self.stats.wall_net = self.frame_wall_net = netted
+        self.frame_wall_net = netted
+        self.stats.wall_net += netted
         if netted and not self.wall_net_warned:
             self.wall_net_warned = True
-            at = f" (the last of them particle {where[0]} at ({where[1][0]:.4g}, {where[1][1]:.4g}, {where[1][2]:.4g}) m)" if where else ""
+            at = f" (one of them: particle {where[0]}, at ({where[1][0]:.4g}, {where[1][1]:.4g}, {where[1][2]:.4g}) m at the frame's end)" if where else ""
             warnings.warn(f"the wall net stopped {netted} particle-steps at a wall's first layer in frame {self.frame_index + 1}{at}: "
                           "the walls' pressure did not hold the fluid there; the run goes on (each frame's count: field data "
                           "wall_net; the run's: run.json), or try a finer particles.spacing or a smaller solver.cfl",

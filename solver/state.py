@@ -15,7 +15,7 @@ class State:
         u [m/s] vec3 velocities at integer time u_t;  accel, accel_prev [m/s^2] vec3 a_t, a_{t-1};
         rho [kg/m^3] density;  pressure [Pa];  ids int32 stable particle ids.
     Scalars (one-element device arrays): sim_time [s] float64, step_count int64,
-    dt, dt_prev [s], max_speed [m/s], max_accel [m/s^2], frame_end [s] float64, flags int32[4].
+    dt, dt_prev [s], max_speed [m/s], max_accel [m/s^2], frame_end [s] float64, flags int32[FLAG_COUNT] (solver/advection.py).
     """
 
     #: arrays a checkpoint stores (everything a later step reads): per-particle vec3, per-particle float, device scalars

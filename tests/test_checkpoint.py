@@ -442,15 +442,15 @@ def test_round_trip_keeps_the_wall_nets_count(tmp_path):
     sim = Simulation(load_scene(QUICK, ["particles.spacing=0.04"]), device="cpu")
     sim.advance_frame()
     flags = sim.state.flags.numpy()
-    flags[FLAG_NETTED] = 7  # as if the net had stopped 7 particle-steps
+    flags[FLAG_NETTED] = 10_000  # as if the net had stopped 10,000 particle-steps (a breach if counted as this frame's)
     sim.state.flags.assign(flags)
     write_checkpoint(tmp_path, sim)
     ck = read_checkpoint(tmp_path)
     assert ck.arrays["state.flags"].shape == (FLAG_COUNT,)
     restored = restore_simulation(ck, device="cpu")
-    assert restored.health.wall_net_total == 7
+    assert restored.health.wall_net_total == 10_000
     restored.advance_frame()
-    assert restored.health.wall_net_total == 7 and restored.frame().field_data["wall_net"] == 0
+    assert restored.health.wall_net_total == 10_000 and restored.frame().field_data["wall_net"] == 0
 
     ck.arrays["state.flags"] = ck.arrays["state.flags"][:4]  # the layout before the net
     older = restore_simulation(ck, device="cpu")

@@ -84,14 +84,21 @@ def test_emitters_keep_the_host_loop():
 
 
 def test_graph_path_stops_on_the_detector_instead_of_looping():
-    # a sound speed far below the flow speed and a large step (tests/test_cli.py's unstable settings): the walls stop
-    # holding the water in frame 2 (at 0.5 m/s, the stability bench's probe, already in frame 1, on the host loop)
-    probe = ["solver.method=wcsph", "solver.cfl=1.0", "solver.wcsph.speed_of_sound=1.0", "solver.max_dt=0.05"]
+    """PCISPH with Akinci's wall term at CFL 1 on the quick dam break at 3 cm (tests/test_stability.py's unstable
+    setting): particles leave through a wall at step 73, in frame 3. The first frame runs on the host loop, the rest on
+    graphs; the detector's flag must end the captured loop at that step (on a frame graph: before the frame's end time)
+    and the host raise its message. Broken on purpose: the flags check removed from ``frame_loop_continue`` (the frame
+    graph stepped on through the blow-up: still running after 300 s)."""
+    from turbsph.pipelines.bench.stability import TURBULENCE_OFF
+
+    probe = ["solver.method=pcisph", "solver.max_dt=1.0", "solver.cfl=1.0", "particles.spacing=0.03", 'boundary.pressure="akinci"', *TURBULENCE_OFF]
     sim = Simulation(load_scene(SCENES / "quick.toml", probe), device=DEVICE, graph=True)
-    with pytest.raises(SimulationError, match="simulation unstable"):
+    with pytest.raises(SimulationError, match="left the domain through a wall"):
         for _ in range(40):
             sim.advance_frame()
     assert sim.frame_index >= 1  # the host-loop first frame passed; a graph frame raised
+    if sim.graph_level == sim.GRAPH_FRAME:
+        assert sim.time < (sim.frame_index + 1) * sim.scene.output.frame_dt - 1e-6, sim.time
     wp.synchronize_device(sim.device)
 
 

@@ -214,10 +214,11 @@ def test_the_wall_net_stops_a_particle_at_a_closed_walls_first_layer(scene_file,
     """The drift's wall net on particles fired into the walls (dt = 1 ms): one that would land 1.9 spacings below the
     floor keeps its height, loses its downward velocity and keeps its tangential motion; the same at a closed -x face,
     while past an open one (the stream's outflow) it goes on, and so does one past the open face that falls below the
-    floor's plane; one carried only a quarter spacing past the floor face (where a healthy run's fluid reaches) and one
-    in the middle move by dt u exactly. Each netted particle-step is counted. Broken on purpose: the net removed from
-    the drift (the first particle ended 1.9 spacings below the floor, the count stayed 0); the open-face exemption
-    removed (the stream's falling outflow particle was netted)."""
+    floor's plane; one carried only a quarter spacing past the floor face (where a healthy run's fluid reaches), one
+    already beyond the first layer moving back in, and one in the middle move by dt u exactly. Each netted
+    particle-step is counted. Broken on purpose: the net removed from the drift (the first particle ended 1.9 spacings
+    below the floor, the count stayed 0); the open-face exemption removed (the stream's falling outflow particle was
+    netted); the net on inward motion too (the particle beyond the layer stayed there)."""
     import warp as wp
 
     from turbsph.solver.advection import FLAG_COUNT, FLAG_NETTED, FLAG_NETTED_PARTICLE, drift
@@ -228,11 +229,12 @@ def test_the_wall_net_stops_a_particle_at_a_closed_walls_first_layer(scene_file,
     mid = 0.5 * (lo + np.array(sim.scene.domain.hi, dtype=np.float32))
     dt = np.float32(1.0e-3)
     x = np.array([[mid[0], lo[1] + 0.1 * d, mid[2]], [lo[0] + 0.1 * d, mid[1], mid[2]], mid,
-                  [mid[0], lo[1] + 0.1 * d, mid[2] + 2 * d], [lo[0] - 3 * d, lo[1] + 0.1 * d, mid[2]]], dtype=np.float32)
+                  [mid[0], lo[1] + 0.1 * d, mid[2] + 2 * d], [mid[0] + 2 * d, lo[1] - 0.6 * d, mid[2]],
+                  [lo[0] - 3 * d, lo[1] + 0.1 * d, mid[2]]], dtype=np.float32)
     v = np.array([[0.5, -2.0 * d / dt, 0.25], [-2.0 * d / dt, 0.3, 0.0], [1.0, -2.0, 0.5], [0.0, -0.35 * d / dt, 0.0],
-                  [0.0, -2.0 * d / dt, 0.0]], dtype=np.float32)
+                  [0.0, 0.05 * d / dt, 0.0], [0.0, -2.0 * d / dt, 0.0]], dtype=np.float32)
     if not open_x_minus:
-        x, v = x[:4], v[:4]
+        x, v = x[:5], v[:5]
     arr = lambda a: wp.array(a, dtype=wp.vec3, device="cpu")  # noqa: E731
     xs, vs, acc, acc_prev = arr(x), arr(v), arr(np.zeros_like(x)), arr(np.zeros_like(x))
     flags = wp.zeros(FLAG_COUNT, dtype=wp.int32, device="cpu")
@@ -243,9 +245,9 @@ def test_the_wall_net_stops_a_particle_at_a_closed_walls_first_layer(scene_file,
     moved = lambda k: np.array_equal(xn[k], x[k] + dt * v[k]) and np.array_equal(vn[k], v[k])  # noqa: E731
     assert xn[0, 1] == x[0, 1] and vn[0, 1] == 0.0, (xn[0], vn[0])
     assert np.array_equal(xn[0, [0, 2]], x[0, [0, 2]] + dt * v[0, [0, 2]]) and np.array_equal(vn[0, [0, 2]], v[0, [0, 2]])
-    assert moved(2) and moved(3)
+    assert moved(2) and moved(3) and moved(4)
     if open_x_minus:
-        assert moved(1) and moved(4)
+        assert moved(1) and moved(5)
         assert f[FLAG_NETTED] == 1 and f[FLAG_NETTED_PARTICLE] == 0, f
     else:
         assert xn[1, 0] == x[1, 0] and vn[1, 0] == 0.0 and vn[1, 1] == v[1, 1]
@@ -275,7 +277,7 @@ def test_a_particle_driven_into_the_floor_is_netted_counted_and_reported():
         frame = sim.frame()
         sim.advance_frame()
     netted = [str(c.message) for c in caught if "wall net" in str(c.message)]
-    assert len(netted) == 1 and "particle" in netted[0] and " m)" in netted[0], netted
+    assert len(netted) == 1 and "particle" in netted[0] and " m at the frame's end)" in netted[0], netted
     assert 1 <= frame.field_data["wall_net"] <= 20, frame.field_data["wall_net"]
     assert sim.health.wall_net_total >= frame.field_data["wall_net"]
     floor_layer = sim.scene.domain.lo[1] - 0.5 * sim.model.spacing

@@ -131,3 +131,26 @@ def test_walls_that_stop_holding_the_fluid_end_the_run_with_a_clear_message():
     assert "the walls no longer hold the fluid" in r["message"] and "particle-steps were stopped" in r["message"], r["message"]
     assert r["message_check"] == {"clear": True, "missing": []}, r
     assert r["frames_reached"] == 0, r
+
+
+def test_a_stable_cfl_1_above_an_unstable_one_is_not_the_limit(monkeypatch):
+    """The sweep's logic on a stubbed trial (no simulation): stable at CFL 1 but not at 0.9, stable from 0.85 down, and
+    creating energy above 0.8 (as PCISPH on the quick dam break, docs/stability.md). The limit is the largest CFL with
+    every CFL tried below it stable (0.85, from the scan down to two stable grid values and the bisection), 1 is
+    reported as stable above an unstable CFL, the energy-consistent limit is 0.8, and 0.9 is the failure checked.
+    Broken on purpose: CFL 1 trusted alone (the sweep stopped at it: no limit, one trial); the limit not recomputed
+    over every trial after the energy scan (the bisection's unrounded 0.8500000000000001)."""
+
+    def fake_trial(overrides, **kwargs):
+        cfl = float([o for o in overrides if o.startswith("solver.cfl=")][0].split("=")[1])
+        stable = cfl == 1.0 or cfl <= 0.85
+        return {"cfl": cfl, "stable": stable, "outcome": "stable" if stable else "detector", "energy_ratio_max": 1.05 if cfl > 0.8 else 1.0,
+                "message": None if stable else "simulation unstable: ...", "message_check": {"clear": True, "missing": []},
+                "frames_reached": 15 if stable else 3, "steps": 100, "wall_seconds": 0.0}
+
+    monkeypatch.setattr(bs, "run_trial", fake_trial)
+    s = bs.cfl_sweep("pcisph", "off", frames=15, tol=1 / 32, scan=0.1)
+    assert s["largest_stable_cfl"] == 0.85, s["largest_stable_cfl"]
+    assert s["stable_above_an_unstable_cfl"] == [1.0]
+    assert s["smallest_unstable_cfl"] == 0.875 and s["largest_energy_consistent_cfl"] == 0.8
+    assert s["bound"].startswith("scan down"), s["bound"]

@@ -10,8 +10,9 @@ scales) the small dam break runs ``--frames`` frames with ``solver.max_dt = 1 s`
 so that the time step is set by the CFL condition (the acceleration and viscosity
 limits of ``choose_time_step`` still apply). A trial is *stable* when it reaches
 its last frame without ``SimulationError`` and every frame is finite. CFL = 1
-(the scene format's upper bound) is tried first; if it fails, bisection over
-(0, 1] narrows the limit to ``--tol``. For the smallest unstable CFL found, the
+(the scene format's upper bound) is tried first, then the grid value below it;
+unless both are stable, a scan down the grid to two stable values in a row and a
+bisection narrow the limit to ``--tol`` (stability is not monotone in the CFL). For the smallest unstable CFL found, the
 benchmark checks that the failure came from the health detector with the
 one-line message (what, "step", "t =", a particle position) and that no frame
 before it was non-finite; the exit status is 3 when that check fails. A setting
@@ -255,6 +256,14 @@ def cfl_sweep(method: str, turbulence: str, *, scene_path=None, frames: int = 15
             if not r["stable"] or (r["energy_ratio_max"] or 0.0) <= 1.0 + energy_tol:
                 break
             k += 1
+    # the definition, over every trial: the largest CFL with every CFL tried up to it stable (the energy scan may have
+    # found an unstable one below the limit the scan and bisection bracketed)
+    largest_stable = None
+    for t in sorted(trials, key=lambda t: t["cfl"]):
+        if not t["stable"]:
+            break
+        largest_stable = round(t["cfl"], 10)
+    lo = largest_stable if largest_stable is not None else 0.0
     unstable = sorted((t for t in trials if not t["stable"]), key=lambda t: t["cfl"])
     above = [t for t in unstable if t["cfl"] > lo]
     first_unstable = above[0] if above else (unstable[0] if unstable else None)  # the unstable run just beyond the limit
@@ -275,7 +284,7 @@ def cfl_sweep(method: str, turbulence: str, *, scene_path=None, frames: int = 15
         "turbulence": turbulence,
         "largest_stable_cfl": largest_stable,
         "smallest_unstable_cfl": first_unstable["cfl"] if first_unstable else None,
-        "bound": "limit above the scene format's CFL range (0, 1]" if top["stable"] else f"scan down by {scan:g}, then bisection to {tol:g}",
+        "bound": "limit above the scene format's CFL range (0, 1]" if lo == 1.0 else f"scan down by {scan:g}, then bisection to {tol:g}",
         "stable_above_an_unstable_cfl": islands,
         "largest_energy_consistent_cfl": consistent,
         "energy_tol": energy_tol,
