@@ -81,9 +81,10 @@ def _per_particle_arrays(root, capacity: int) -> int:
         ("taylor_green_2d.toml", ["solver.method=wcsph"]),  # with its particle shifting (no free surface)
         ("quick.toml", ["solver.method=pcisph", *METHOD]),
         ("quick.toml", ["solver.method=dfsph", *CONVENTIONAL]),
+        ("quick.toml", ["solver.method=dfsph", "solver.dfsph.chebyshev=0.9", *CONVENTIONAL]),
         ("stream.toml", ["particles.spacing=0.04"]),
     ],
-    ids=["pcisph", "wcsph+shifting", "pcisph+method", "dfsph", "stream"],
+    ids=["pcisph", "wcsph+shifting", "pcisph+method", "dfsph", "dfsph+chebyshev", "stream"],
 )
 def test_memory_estimate_is_the_sum_of_what_the_components_allocate(scene_file, overrides):
     """Broken on purpose: PCISPH's scratch counted as 28 B instead of 40 (both PCISPH cases failed by 12 B per slot)."""

@@ -332,10 +332,11 @@ class DFSPHSolver:
 
     @staticmethod
     def bytes_per_particle(scene) -> int:
-        """factor, kappa, source, residual, two warm starts (and the surface offset); a_np, a_p, v*, the walls' sum; the cached
-        V grad W of both lists' slots."""
+        """factor, kappa, source, residual, two warm starts (and the surface offset, and the Chebyshev semi-iteration's
+        iterate before); a_np, a_p, v*, the walls' sum; the cached V grad W of both lists' slots."""
         offset = 4 if scene.surface_carried_density else 0
-        return 6 * 4 + offset + 4 * 12 + 2 * 12 * list_capacity(scene.particles.support_factor)  # Model.neighbor_capacity, from the scene
+        before = 4 if scene.solver.dfsph.chebyshev > 0.0 else 0
+        return 6 * 4 + offset + before + 4 * 12 + 2 * 12 * list_capacity(scene.particles.support_factor)  # Model.neighbor_capacity, from the scene
 
     def carried_arrays(self) -> dict:
         """The warm starts (kappa dt^2, kappa^v dt) and the surface-carried density's offset: carried between steps,
