@@ -1,10 +1,10 @@
 """DFSPH's Chebyshev semi-iteration (solver.dfsph.chebyshev) against plain Jacobi on the shipped scenes (CPU): does it
 stay stable where the default does, and what does it save?
 
-    python lab/dfsph_chebyshev_sweep.py OUT.json [--rho 0.9] [--cases NAME,...]
+    python lab/dfsph_chebyshev_sweep.py OUT.json [--rho 0.9] [--cases NAME,...] [--with KEY=VALUE ...]
 
 Each case runs DFSPH (conventional: Hermite and every scale off) twice, plain and with the semi-iteration at rho, on
-the same scene and overrides: wall and CPU seconds, steps, pressure iterations a step, the largest speed over the
+the same scene and overrides (``--with``: more overrides for the semi-iteration's run, e.g. a tighter tolerance): wall and CPU seconds, steps, pressure iterations a step, the largest speed over the
 frames, the wall net's count and how the run ended. Cases: the stream (emitters, obstacles, the summation density;
 2 s), SPHERIC Test 2 (the MARIN dam break with a box, 30 mm; 1 s) and the dam break with the method on (1 s).
 """
@@ -56,14 +56,16 @@ def main() -> None:
     ap.add_argument("out")
     ap.add_argument("--rho", type=float, default=0.9)
     ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--with", dest="extra", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
     rows = []
     for name in args.cases.split(","):
         scene_file, overrides, seconds = CASES[name]
-        for label, extra in (("plain", []), (f"chebyshev {args.rho:g}", [f"solver.dfsph.chebyshev={args.rho!r}"])):
+        semi = " ".join([f"chebyshev {args.rho:g}", *args.extra])
+        for label, extra in (("plain", []), (semi, [f"solver.dfsph.chebyshev={args.rho!r}", *args.extra])):
             r = {"case": name, "variant": label, **run(scene_file, [*overrides, *extra], seconds)}
             rows.append(r)
-            print(f"{name:18s} {label:14s} frames {r['frames_done']}/{r['frames']} steps {r['steps']} it/step {r['iterations_per_step']:.2f} "
+            print(f"{name:18s} {label:40s} frames {r['frames_done']}/{r['frames']} steps {r['steps']} it/step {r['iterations_per_step']:.2f} "
                   f"max speed {r['max_speed']} m/s wall net {r['wall_net']} wall {r['wall_seconds']} s: {r['ended']}", flush=True)
     Path(args.out).write_text(json.dumps({"machine": f"{platform.node()}, {platform.machine()}, CPU", "rho": args.rho,
                                           "command": "python lab/dfsph_chebyshev_sweep.py " + " ".join(__import__("sys").argv[1:]),
