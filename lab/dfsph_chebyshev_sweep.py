@@ -62,7 +62,8 @@ def main() -> None:
     for name in args.cases.split(","):
         scene_file, overrides, seconds = CASES[name]
         semi = " ".join([f"chebyshev {args.rho:g}", *args.extra])
-        for label, extra in (("plain", []), (semi, [f"solver.dfsph.chebyshev={args.rho!r}", *args.extra])):
+        base = ["solver.dfsph.max_density_error=1e-3"]  # plain Jacobi's default tolerance, for both unless --with sets another
+        for label, extra in (("plain", [*base, "solver.dfsph.chebyshev=0"]), (semi, [*base, f"solver.dfsph.chebyshev={args.rho!r}", *args.extra])):
             r = {"case": name, "variant": label, **run(scene_file, [*overrides, *extra], seconds)}
             rows.append(r)
             print(f"{name:18s} {label:40s} frames {r['frames_done']}/{r['frames']} steps {r['steps']} it/step {r['iterations_per_step']:.2f} "

@@ -37,7 +37,7 @@ CONVENTIONAL = ["turbulence.hermite=false", "turbulence.large.k=0", "turbulence.
 def dfsph(tolerance: float, cfl: float = 0.4, warm_start: float = 0.5) -> list[str]:
     """DFSPH with both tolerances at ``tolerance`` (a fraction of rho0), the scene's CFL unless another is given, and the
     warm start the records were made with (0.5, SPlisHSPlasH's; the default is 0)."""
-    return ["solver.method=dfsph", f"solver.dfsph.max_density_error={tolerance:g}", f"solver.dfsph.max_divergence_error={tolerance:g}",
+    return ["solver.method=dfsph", "solver.dfsph.chebyshev=0", f"solver.dfsph.max_density_error={tolerance:g}", f"solver.dfsph.max_divergence_error={tolerance:g}",
             *([f"solver.cfl={cfl:g}"] if cfl != 0.4 else []), f"solver.dfsph.warm_start={warm_start:g}"]
 
 
@@ -45,7 +45,7 @@ CASES = {
     "pcisph": ["solver.method=pcisph"],
     **{f"dfsph_tol{tol}_cfl{cfl}": dfsph(float(tol), cfl)
        for tol, cfl in [("1e-2", 0.4), ("1e-2", 0.6), ("1e-2", 0.8), ("5e-3", 0.8), ("2e-3", 0.8), ("3e-3", 0.8), ("1e-2", 0.5)]},
-    "dfsph_default_cfl0.4": ["solver.method=dfsph", "solver.dfsph.warm_start=0.5"],  # the default when the records were made
+    "dfsph_default_cfl0.4": ["solver.method=dfsph", "solver.dfsph.warm_start=0.5", "solver.dfsph.chebyshev=0", "solver.dfsph.max_density_error=1e-3"],  # the default when the records were made
     **{f"dfsph_tol{tol}_cfl0.8_cold": dfsph(float(tol), 0.8, warm_start=0.0) for tol in ("2e-3", "2.5e-3", "3e-3")},  # the default warm start, 0
     "dfsph_default": ["solver.method=dfsph"],
     "dfsph_tol2.5e-3_cfl0.8_cold_no_divergence": [*dfsph(2.5e-3, 0.8, warm_start=0.0), "solver.dfsph.divergence_solve=false"],

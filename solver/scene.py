@@ -255,7 +255,8 @@ class DFSPHSettings:
     """Divergence-free SPH (Bender & Koschier 2015, 2017): a divergence solve and a constant-density solve per step."""
 
     max_density_error: float = field(
-        default=0.001, metadata=_doc("target mean compression of the predicted density, a fraction of rho0; 1e-5..0.1")
+        default=0.0005, metadata=_doc("target mean compression of the predicted density, a fraction of rho0; 1e-5..0.1 (0.05 % with the "
+                                      "Chebyshev semi-iteration costs what 0.1 % cost plain Jacobi, with a quarter of the still tank's pressure error)")
     )
     max_divergence_error: float = field(
         default=0.001, metadata=_doc("target mean compression rate of the divergence solve, a fraction of rho0 per time step; 1e-5..0.1")
@@ -268,9 +269,9 @@ class DFSPHSettings:
     min_iterations: int = field(default=2, metadata=_doc("density-solve iterations always run, >= 1"))
     max_iterations: int = field(default=100, metadata=_doc("iteration cap of each solve, >= min_iterations"))
     chebyshev: float = field(
-        default=0.0,
+        default=0.9,
         metadata=_doc("rho of the Chebyshev semi-iteration over the Jacobi steps of both solves (Wang 2015), the assumed spectral radius "
-                      "of the relaxed Jacobi step, in [0, 1); 0 = plain Jacobi (docs/method.md)"),
+                      "of the relaxed Jacobi step, in [0, 1); 0 = plain Jacobi (docs/method.md: stable on every shipped scene)"),
     )
     warm_start: float = field(
         default=0.0,

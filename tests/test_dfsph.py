@@ -52,7 +52,7 @@ def test_the_chebyshev_semi_iteration_reaches_the_jacobi_solution_in_fewer_itera
     2026-12-18: 0.12 %, 122 against 281 iterations). Broken on purpose: the iterate before never stored (kappa^{k-1}
     stale: the solve diverged, pressure 1e8 rho0 g H off). It guards the fixed point and the gain, not the schedule:
     the weight 4 / (4 - rho omega) for 4 / (4 - rho^2 omega) still converged (89 iterations, 0.35 %) and passed."""
-    plain_iterations, plain = _first_density_solve([])
+    plain_iterations, plain = _first_density_solve(["solver.dfsph.chebyshev=0"])
     fast_iterations, fast = _first_density_solve(["solver.dfsph.chebyshev=0.9"])
     rho_g_h = 1000.0 * 9.81 * 0.4
     print(plain_iterations, fast_iterations, np.abs(fast - plain).max() / rho_g_h)

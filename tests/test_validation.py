@@ -17,10 +17,11 @@ def test_hydrostatic_pressure(method, density, frames, average, bin_bound, slope
     """The sample tank (water's viscosity), 1.0 s under WCSPH (its 3,510 steps are most of this test's time), 1.5 s under
     PCISPH and DFSPH; layer means over the last 0.5 s (DFSPH: 1.0 s, the period of its pressure's swing). The frames
     carry the pressure of the solve at their positions (the step from the frame time). Measured 2026-12-18: largest
-    layer error 0.018 % WCSPH (continuity density) / 0.23 % PCISPH / 1.45 % DFSPH (summed density) of rho0 g H, slope
-    error 0.027 % / 0.11 % / 1.14 %, largest speed 4.9 / 95 / 69 mm/s (the summed density's free surface is unstable,
-    docs/method.md); on the surface-carried density PCISPH 0.29 % layer, 0.35 % slope, 20 mm/s, DFSPH 0.42 %, 0.56 %,
-    5.0 mm/s (the tighter bounds of those rows; the summation's speeds fail them). DFSPH's pressure swings from step to
+    layer error 0.018 % WCSPH (continuity density) / 0.23 % PCISPH / 0.91 % DFSPH (summed density) of rho0 g H, slope
+    error 0.027 % / 0.11 % / 0.52 %, largest speed 4.9 / 95 / 78 mm/s (the summed density's free surface is unstable,
+    docs/method.md); on the surface-carried density PCISPH 0.29 % layer, 0.35 % slope, 20 mm/s, DFSPH 0.13 %, 0.27 %,
+    5.9 mm/s (its defaults: the Chebyshev semi-iteration at 0.9 and a 0.05 % tolerance; plain Jacobi at 0.1 %, the
+    defaults before, 0.42 %, 0.56 %, 5.0 mm/s; the semi-iteration at 0.1 % 1.65 %: it failed the bound) (the tighter bounds of those rows; the summation's speeds fail them). DFSPH's pressure swings from step to
     step (bulk error 0.2 % to 5.8 % of rho0 g H over 12 consecutive steps at 1.4 s, surface-carried): taken from the
     step that ends at each frame instead, the same runs gave 0.69 % / 1.55 % and 0.093 % / 0.083 %. DFSPH with ``solver.dfsph.warm_start = 0.5`` on the summation: 1.49 % layer, 0.79 % slope (its bulk pressure
     swings between 0.5 % and 4.7 % of rho0 g H with a period near 1 s). Seen failing on purpose: the pressure force's 1/M left out under

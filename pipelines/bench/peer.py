@@ -88,15 +88,16 @@ SPH_CASES = {
 }
 # our DFSPH at SPlisHSPlasH's DFSPH tolerances: maxError 0.05 % (mean density error), maxErrorV 0.1 % (per time step)
 DFSPH_AT_THEIR_TOLERANCES = ["solver.method=dfsph", "solver.dfsph.max_density_error=0.0005", "solver.dfsph.max_divergence_error=0.001"]
+PLAIN_JACOBI = ["solver.dfsph.chebyshev=0"]  # the cases recorded before the semi-iteration became the default
 # Our cases: ``--set`` overrides on the scene.
 OUR_CASES = {
     "ours_pcisph": {"label": "turbsph PCISPH (conventional)", "sets": CONVENTIONAL},
     "ours_wcsph": {"label": "turbsph WCSPH (conventional)", "sets": ["solver.method=wcsph"] + CONVENTIONAL},
     "ours_method": {"label": "turbsph PCISPH + turbulence method (scene default)", "sets": []},
-    "ours_dfsph": {"label": "turbsph DFSPH (conventional)", "sets": DFSPH_AT_THEIR_TOLERANCES + CONVENTIONAL},
-    "ours_dfsph_method": {"label": "turbsph DFSPH + turbulence method", "sets": DFSPH_AT_THEIR_TOLERANCES},
-    "ours_dfsph_warm": {"label": "turbsph DFSPH (conventional), warm-started at 0.5 as theirs",
-                        "sets": DFSPH_AT_THEIR_TOLERANCES + ["solver.dfsph.warm_start=0.5"] + CONVENTIONAL},
+    "ours_dfsph": {"label": "turbsph DFSPH (conventional), plain Jacobi", "sets": DFSPH_AT_THEIR_TOLERANCES + PLAIN_JACOBI + CONVENTIONAL},
+    "ours_dfsph_method": {"label": "turbsph DFSPH + turbulence method, plain Jacobi", "sets": DFSPH_AT_THEIR_TOLERANCES + PLAIN_JACOBI},
+    "ours_dfsph_warm": {"label": "turbsph DFSPH (conventional), plain Jacobi, warm-started at 0.5 as theirs",
+                        "sets": DFSPH_AT_THEIR_TOLERANCES + PLAIN_JACOBI + ["solver.dfsph.warm_start=0.5"] + CONVENTIONAL},
     "ours_dfsph_chebyshev": {"label": "turbsph DFSPH (conventional), Chebyshev semi-iteration at 0.9",
                              "sets": DFSPH_AT_THEIR_TOLERANCES + ["solver.dfsph.chebyshev=0.9"] + CONVENTIONAL},
     "ours_dfsph_chebyshev_method": {"label": "turbsph DFSPH + turbulence method, Chebyshev semi-iteration at 0.9",

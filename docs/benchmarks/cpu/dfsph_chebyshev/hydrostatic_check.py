@@ -11,7 +11,8 @@ REPO = Path(__file__).resolve().parents[4]
 sys.path.insert(0, str(REPO / "tests"))
 import validation_cases as vc  # noqa: E402
 
-VARIANTS = {"plain (defaults)": [], "chebyshev 0.9": ["solver.dfsph.chebyshev=0.9"],
+VARIANTS = {"plain, 0.1 % (the defaults before)": ["solver.dfsph.chebyshev=0", "solver.dfsph.max_density_error=1e-3"],
+            "chebyshev 0.9": ["solver.dfsph.chebyshev=0.9", "solver.dfsph.max_density_error=1e-3"],
             "chebyshev 0.9, tolerance 5e-4": ["solver.dfsph.chebyshev=0.9", "solver.dfsph.max_density_error=5e-4"],
             "chebyshev 0.9, tolerance 3e-4": ["solver.dfsph.chebyshev=0.9", "solver.dfsph.max_density_error=3e-4"]}
 rows = []
