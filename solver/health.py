@@ -64,6 +64,10 @@ class HealthCheck:
         """Netted particle-steps a frame may count in its first ``steps`` steps before the run is unstable."""
         return max(WALL_NET_MIN, int(WALL_NET_LIMIT * self.state.count * max(steps, 1)))
 
+    def steps_in_frame(self) -> int:
+        """Steps since the frame began (one host read)."""
+        return int(self.state.step_count.numpy()[0]) - self.steps_before
+
     def end_frame(self):
         """After the frame's last check: the particle-steps the wall net stopped in it and one of the particles it stopped
         (the largest index), with its position now ((count, (id, position)) or (0, None)); the next frame counts from
@@ -96,8 +100,7 @@ class HealthCheck:
         flags = self.last_flags = self.state.flags.numpy()
         overflow = any(int(f.numpy()[0]) for f in self.overflow_flags)
         netted = int(flags[FLAG_NETTED]) - self.wall_net_before
-        steps = int(self.state.step_count.numpy()[0]) - self.steps_before if netted > WALL_NET_MIN else 0
-        breached = netted > WALL_NET_MIN and netted > self.wall_net_limit(steps)
+        breached = netted > WALL_NET_MIN and netted > self.wall_net_limit(self.steps_in_frame())  # the read only where it can matter
         if flags[FLAG_NONFINITE] or flags[FLAG_OUTSIDE] or flags[FLAG_DT_COLLAPSE] or overflow or breached:
             raise SimulationError(self.describe(flags, netted if breached else 0))
 
@@ -137,9 +140,8 @@ class HealthCheck:
         elif flags[FLAG_OUTSIDE]:
             what = f"{int(flags[FLAG_OUTSIDE])} particles left the domain through a wall{where}"
         elif netted:
-            steps = int(s.step_count.numpy()[0]) - self.steps_before
             what = (f"the walls no longer hold the fluid: {netted} particle-steps were stopped at a wall's first layer in "
-                    f"{steps} steps (more than {1000 * WALL_NET_LIMIT:g} in 1,000 of the {s.count} particles a step){where}")
+                    f"{self.steps_in_frame()} steps (more than {1000 * WALL_NET_LIMIT:g} in 1,000 of the {s.count} particles a step){where}")
         elif flags[FLAG_DT_COLLAPSE]:
             what = f"the time step fell below solver.min_dt = {self.min_dt:g} s (speeds or accelerations exploded; largest acceleration{where})"
         else:

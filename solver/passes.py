@@ -279,7 +279,6 @@ class StepStats:
 
     steps: int = 0
     pressure_iterations: int = 0
-    wall_net: int = 0  # particle-steps the drift's wall net stopped (solver/advection.py)
     max_density_error: float = 0.0
     wall_seconds: float = 0.0
     pass_seconds: dict = field(default_factory=dict)

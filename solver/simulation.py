@@ -442,11 +442,10 @@ class Simulation:
         self.stats.wall_seconds += time.perf_counter() - t0
 
     def _report_wall_net(self) -> None:
-        """The frame's netted particle-steps (solver/advection.py's wall net) into its counters; the run's first ones
+        """The frame's netted particle-steps (solver/advection.py's wall net), for its field data; the run's first ones
         also as a one-line warning (the walls let fluid through there: a finer spacing or a smaller CFL)."""
         netted, where = self.health.end_frame()
         self.frame_wall_net = netted
-        self.stats.wall_net += netted
         if netted and not self.wall_net_warned:
             self.wall_net_warned = True
             at = f" (one of them: particle {where[0]}, at ({where[1][0]:.4g}, {where[1][1]:.4g}, {where[1][2]:.4g}) m at the frame's end)" if where else ""

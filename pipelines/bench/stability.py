@@ -246,13 +246,12 @@ def cfl_sweep(method: str, turbulence: str, *, scene_path=None, frames: int = 15
                 lo = mid
             else:
                 hi = mid
-    largest_stable = lo if lo > 0 else None
-    if largest_stable is not None and energy_consistent_cfl(trials, energy_tol) is None:
+    if lo > 0 and energy_consistent_cfl(trials, energy_tol) is None:
         # stable but creating energy at the limit, with nothing tried below it: scan down by `scan` to the first
         # stable run that creates none, so that the energy-consistent limit is measured too
         k = 1
-        while largest_stable - k * scan > 1e-9:
-            r = trial(largest_stable - k * scan)
+        while lo - k * scan > 1e-9:
+            r = trial(lo - k * scan)
             if not r["stable"] or (r["energy_ratio_max"] or 0.0) <= 1.0 + energy_tol:
                 break
             k += 1
