@@ -174,7 +174,8 @@ def choose_time_step(
     v_ref, the free-fall speed of the scene, keeps incompressible solvers (c = 0)
     from taking steps that only a still fluid allows (PCISPH diverges at rest
     when dt is not tied to the spacing). One thread; reads the maxima the previous step recorded and resets them.
-    The last steps of a frame are evened out so that no sliver step remains.
+    The last steps of a frame are evened out so that no sliver step remains; past the frame end (steps taken with
+    :meth:`Simulation.step` after a frame) the step is not clamped.
     """
     d = p.spacing
     h = ctl.max_dt
@@ -191,7 +192,9 @@ def choose_time_step(
     if h < ctl.min_dt and remaining > ctl.min_dt:
         flags[FLAG_DT_COLLAPSE] = 1
     last_step[0] = 0
-    if remaining <= h * 1.000001:
+    if remaining <= 0.0:
+        pass  # a step past the frame end (Simulation.step() called on after a frame): a free step, no clamp
+    elif remaining <= h * 1.000001:
         h = remaining
         last_step[0] = 1
     elif remaining < 2.0 * h:

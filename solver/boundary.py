@@ -270,6 +270,14 @@ class Boundary:
                 self.search.launch(mark_listed, n, [self.search.lists, self.listed])
                 self.wall_search.query(fluid_x, self.x, self.count, params, block_dim, active=self.listed)
 
+    def fit_lists(self, n: int) -> None:
+        """Size the fluid -> boundary lists (of the first ``n`` fluid particles) and the wall -> fluid lists to their
+        contents, growing on demand from then on (:meth:`NeighborSearch.fit`; the CPU's host loop)."""
+        if self.present:
+            self.search.fit(n)
+            if self.wall_search is not None:
+                self.wall_search.fit(self.count)
+
     def share_fluid_grid(self, fluid_search: NeighborSearch, params, *, periodic: bool) -> None:
         """With ``boundary.pressure = "adami"`` or the extrapolated wall velocity: the wall -> fluid lists, over the fluid's own cell grid."""
         if not (needs_wall_lists(self.scene) and self.present):

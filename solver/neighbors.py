@@ -10,6 +10,8 @@ about periodicity.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import warp as wp
 
@@ -195,6 +197,16 @@ def fold_overflow(parts: wp.array(dtype=wp.int32), ranges: int, overflow: wp.arr
     overflow[0] = m
 
 
+FIT_ROUND = 8  # fitted list capacities are multiples of this
+
+
+def fitted_capacity(need: int, max_neighbors: int) -> int:
+    """List capacity for a fullest list of ``need``: need plus an eighth (at least 4), rounded up to a multiple of
+    :data:`FIT_ROUND`, at most ``max_neighbors`` (33 on the rest lattice at H = 2d -> 40; 39 in a dam break's impact -> 48)."""
+    want = need + max(4, -(-need // 8))
+    return int(min(max_neighbors, -(-want // FIT_ROUND) * FIT_ROUND))
+
+
 class NeighborSearch:
     """A cell grid over ``source`` points and the neighbour list of ``query`` points.
 
@@ -241,6 +253,11 @@ class NeighborSearch:
         self.layout = default_layout(device) if layout is None else layout
         self.lists.index = allocate_index(max(capacity, 1), max_neighbors, self.layout, device)
         self.lists.max_count = max_neighbors
+        self.rows = max(capacity, 1)
+        self.max_neighbors = max_neighbors  # the most a list may hold: a fuller neighbourhood is an overflow
+        self.fitting = False  # lists sized to their contents, grown on demand (:meth:`fit`)
+        self.resize_hooks: list[Callable[[int], None]] = []  # called with the new row capacity after a resize
+        self._last_query = None  # the arguments of the last query (a resize repeats it)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
         self._no_mask = None  # the kernel's active array where a query has none (made at the first query)
         self.occupancy = None  # the summed-area table of a static grid's points (freeze_occupancy)
@@ -268,6 +285,44 @@ class NeighborSearch:
         entry is non-zero, the others' lists left empty."""
         if self._no_mask is None:
             self._no_mask = wp.zeros(1, dtype=wp.int32, device=self.device)
+        self._last_query = (source_x, query_x, n_query, params, block_dim, active)
+        if not self.fitting:
+            self._query(*self._last_query)
+            return
+        earlier = int(self.overflow.numpy()[0])  # a flag another search sharing it raised: the run stops on it anyway
+        self._query(*self._last_query)
+        need = int(self.overflow.numpy()[0])
+        if need > 0 and earlier == 0 and self.lists.max_count < self.max_neighbors:
+            self.overflow.zero_()
+            self._resize(fitted_capacity(need, self.max_neighbors))
+            self._query(*self._last_query)  # above max_neighbors it overflows again: the health check stops the run
+
+    def fit(self, n_query: int) -> None:
+        """Size the lists to the fullest of the last query's ``n_query`` lists plus headroom (:func:`fitted_capacity`),
+        repeat that query into them, and from then on grow them whenever a query finds a fuller list (that query is
+        repeated into the larger lists before it returns, so no caller sees a truncated list), up to ``max_neighbors``.
+
+        For the CPU's host loop: one thread walks one row, and rows the size of what they hold keep the walked arrays
+        (lists and per-slot caches) in cache; on the DFSPH dam break at 24k the step took 0.5x the time at
+        rows of 48 instead of 96 (docs/performance.md). Not for captured graphs (a resize moves the arrays they hold).
+        The lists' contents are those of unfitted lists, so results are bitwise the same."""
+        self.fitting = True
+        queried = self._last_query is not None and n_query > 0
+        need = int(self.lists.count.numpy()[:n_query].max()) if queried else 0
+        if int(self.overflow.numpy()[0]) == 0:
+            self._resize(fitted_capacity(need, self.max_neighbors))
+            if queried:
+                self._query(*self._last_query)
+
+    def _resize(self, max_count: int) -> None:
+        if max_count == self.lists.max_count:
+            return
+        self.lists.index = allocate_index(self.rows, max_count, self.layout, self.device)
+        self.lists.max_count = max_count
+        for hook in self.resize_hooks:
+            hook(max_count)
+
+    def _query(self, source_x, query_x, n_query, params, block_dim, active) -> None:
         mask = [0, self._no_mask] if active is None else [1, active]
         occupancy = [0, self._no_mask] if self.occupancy is None else [1, self.occupancy]
         head = [self.grid.view, source_x, query_x, self.radius, params, self.use_images, *mask, *occupancy, self.lists]

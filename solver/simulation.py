@@ -160,6 +160,8 @@ class Simulation:
         self.graphs = self._graph_runner(graph)
         # density and pressure of the initial state, so frame 0 carries real fields
         self._neighbors()
+        if not self.device.is_cuda and self.graphs.level == graphs.GRAPH_NONE:
+            self._fit_neighbor_lists()
         self._density()
         self.initial_compression = self._report_initial_compression()  # of the summed density, whichever the solver carries
         self.pressure.initial_pressure()
@@ -248,6 +250,12 @@ class Simulation:
     def _neighbors(self):
         self._build_grid()
         self._query_neighbors()
+
+    def _fit_neighbor_lists(self) -> None:
+        """The CPU's host loop: neighbour lists sized to what they hold and grown on demand (NeighborSearch.fit); the
+        per-slot caches follow them (their resize hooks). Captured graphs hold the arrays, so they keep the full size."""
+        self.fluid_nb.fit(self.state.count)
+        self.boundary.fit_lists(self.state.count)
 
     def _build_grid(self):
         """The fluid cell grid at the current positions (never inside a captured CUDA graph: solver/graph.py)."""

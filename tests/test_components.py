@@ -86,12 +86,19 @@ def _per_particle_arrays(root, capacity: int) -> int:
     ],
     ids=["pcisph", "wcsph+shifting", "pcisph+method", "dfsph", "dfsph+chebyshev", "stream"],
 )
-def test_memory_estimate_is_the_sum_of_what_the_components_allocate(scene_file, overrides):
-    """Broken on purpose: PCISPH's scratch counted as 28 B instead of 40 (both PCISPH cases failed by 12 B per slot)."""
-    sim = Simulation(load_scene(SCENES / scene_file, overrides), device="cpu")
-    sim.sort_particles()  # the reorder scratch exists
+def test_memory_estimate_is_the_sum_of_what_the_components_allocate(scene_file, overrides, monkeypatch):
+    """The estimate is of the lists at their full capacity (as on CUDA; the CPU host loop's fitted lists take less and
+    grow at most to it). Broken on purpose: PCISPH's scratch counted as 28 B instead of 40 (both PCISPH cases failed by
+    12 B per slot)."""
+    scene = load_scene(SCENES / scene_file, overrides)
+    fitted = Simulation(scene, device="cpu")
+    fitted.sort_particles()  # the reorder scratch exists
+    monkeypatch.setattr(Simulation, "_fit_neighbor_lists", lambda self: None)
+    sim = Simulation(scene, device="cpu")
+    sim.sort_particles()
     actual = _per_particle_arrays(sim, sim.capacity)
     assert actual == per_particle_bytes(sim.scene, sim.model) * sim.capacity
+    assert _per_particle_arrays(fitted, fitted.capacity) < actual
 
 
 def test_a_particle_pushed_through_a_wall_is_named_with_where_and_when():

@@ -163,3 +163,35 @@ def test_a_narrow_still_tank_stays_still():
         sim.advance_frame()
         speeds.append(float(sim.frame().point_data["speed"].mean()))
     assert 0.0 < max(speeds) < 0.010, speeds
+
+
+@pytest.mark.skipif(DEVICE != "cpu", reason="fitted lists are the CPU host loop's")
+def test_fitted_lists_and_their_growth_leave_the_frames_bitwise_unchanged(monkeypatch):
+    """The CPU host loop sizes its neighbour lists (and DFSPH's per-slot gradient caches) to their contents and grows
+    them on demand (solver/neighbors.py ``NeighborSearch.fit``). Here every list is cut to 8 slots before the run, so the
+    first query of the run grows all of them: the frames equal those of lists kept at full size, bitwise, and the caches
+    follow the lists' size.
+
+    Broken on purpose: the fluid search's resize hooks not called (the caches kept 96 slots: failed on their width); the
+    growth's repeated query dropped (the first step walked truncated lists: the run went non-finite, failed)."""
+    from turbsph.solver.simulation import Simulation as Sim
+
+    overrides = [*DFSPH, "particles.spacing=0.04"]
+    fitted = Simulation(load_scene(SCENES / "dam_break.toml", overrides), device=DEVICE)
+    searches = [fitted.fluid_nb, fitted.boundary.search, fitted.boundary.wall_search]
+    assert all(s.fitting for s in searches) and fitted.fluid_nb.lists.max_count < fitted.fluid_nb.max_neighbors
+    for s in searches:
+        s._resize(8)
+    monkeypatch.setattr(Sim, "_fit_neighbor_lists", lambda self: None)
+    full = Simulation(load_scene(SCENES / "dam_break.toml", overrides), device=DEVICE)
+    assert full.fluid_nb.lists.max_count == full.fluid_nb.max_neighbors and not full.fluid_nb.fitting
+    for _ in range(2):
+        fitted.advance_frame()
+        full.advance_frame()
+        a, b = fitted.frame(), full.frame()
+        np.testing.assert_array_equal(a.positions, b.positions)
+        for name in ("pressure", "density", "velocity"):
+            np.testing.assert_array_equal(a.point_data[name], b.point_data[name])
+    assert all(8 < s.lists.max_count < s.max_neighbors for s in searches)
+    assert fitted.pressure.grad_fluid.shape[1] == fitted.fluid_nb.lists.max_count
+    assert fitted.pressure.grad_boundary.shape[1] == fitted.boundary.search.lists.max_count

@@ -103,6 +103,53 @@ def test_neighbor_lists_equal_brute_force(periodic, layout):
     _brute_force_check(x, x, search.lists_numpy(len(x)), radius, lo, hi, periodic, rng)
 
 
+def test_fitted_lists_shrink_to_their_contents_and_grow_before_any_caller_sees_a_truncated_list():
+    """NeighborSearch.fit: the rows shrink to the fullest list plus headroom; a later query with fuller lists grows them
+    (and the resize hook hears of it) and repeats itself, so the lists equal those of an unfitted search; past
+    ``max_neighbors`` the overflow flag stays raised as before.
+
+    Broken on purpose: the repeated query after a growth removed (the clustered query's lists were truncated to the
+    old rows: failed), and the growth step removed (overflow flag left raised: failed)."""
+    from turbsph.solver.neighbors import fitted_capacity
+
+    assert [fitted_capacity(n, 96) for n in (0, 33, 39, 48, 90)] == [8, 40, 48, 56, 96]
+    rng = np.random.default_rng(4)
+    lo, hi = np.zeros(3), np.array([1.0, 0.6, 0.3])
+    sparse = rng.uniform(lo, hi, size=(3000, 3))
+    clustered = sparse.copy()
+    clustered[:400] = 0.5 * (lo + hi) + rng.normal(0.0, 0.02, size=(400, 3))  # hundreds within reach of each other
+    radius, p = 0.06, _params(lo, hi, (False, False, False))
+    fitted = NeighborSearch(capacity=len(sparse), max_neighbors=512, radius=radius, periodic=False, device=DEVICE, bounds=(lo, hi))
+    plain = NeighborSearch(capacity=len(sparse), max_neighbors=512, radius=radius, periodic=False, device=DEVICE, bounds=(lo, hi))
+    resized = []
+    fitted.resize_hooks.append(resized.append)
+    for search in (fitted, plain):
+        xa = wp.array(sparse.astype(np.float32), dtype=wp.vec3, device=DEVICE)
+        search.build_grid(xa)
+        search.query(xa, xa, len(sparse), p)
+    fitted.fit(len(sparse))
+    sparse_need = int(plain.lists.count.numpy().max())
+    assert fitted.lists.max_count == fitted_capacity(sparse_need, 512) < 512 and resized == [fitted.lists.max_count]
+    assert [a.tolist() for a in fitted.lists_numpy(len(sparse))] == [a.tolist() for a in plain.lists_numpy(len(sparse))]
+    for search in (fitted, plain):
+        xa = wp.array(clustered.astype(np.float32), dtype=wp.vec3, device=DEVICE)
+        search.build_grid(xa)
+        search.query(xa, xa, len(clustered), p)
+    clustered_need = int(plain.lists.count.numpy().max())
+    assert clustered_need > 2 * sparse_need and plain.overflow.numpy()[0] == 0
+    assert fitted.overflow.numpy()[0] == 0 and fitted.lists.max_count == fitted_capacity(clustered_need, 512) == resized[-1]
+    assert [a.tolist() for a in fitted.lists_numpy(len(clustered))] == [a.tolist() for a in plain.lists_numpy(len(clustered))]
+    capped = NeighborSearch(capacity=len(clustered), max_neighbors=64, radius=radius, periodic=False, device=DEVICE, bounds=(lo, hi))
+    xa = wp.array(sparse.astype(np.float32), dtype=wp.vec3, device=DEVICE)
+    capped.build_grid(xa)
+    capped.query(xa, xa, len(sparse), p)
+    capped.fit(len(sparse))
+    xa = wp.array(clustered.astype(np.float32), dtype=wp.vec3, device=DEVICE)
+    capped.build_grid(xa)
+    capped.query(xa, xa, len(clustered), p)
+    assert capped.lists.max_count == 64 and capped.overflow.numpy()[0] == clustered_need  # the run stops on it, as unfitted
+
+
 @pytest.mark.parametrize("radius_factor,cells_per_radius,max_cells", [(1.0, 1, None), (2.0, 1, None), (1.0, 2, None), (2.0, 3, None), (1.0, 1, 50)])
 def test_neighbors_outside_the_grid_box_and_at_twice_the_radius(radius_factor, cells_per_radius, max_cells):
     """Points past the box (clamped into its edge cells) are still found, also by a query at 2x the grid's

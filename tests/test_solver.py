@@ -282,3 +282,24 @@ def test_a_particle_driven_into_the_floor_is_netted_counted_and_reported():
     assert sim.health.wall_net_total >= frame.field_data["wall_net"]
     floor_layer = sim.scene.domain.lo[1] - 0.5 * sim.model.spacing
     assert sim.state.x.numpy()[:n, 1].min() >= floor_layer
+
+
+def test_steps_taken_after_a_frame_run_on_past_its_end():
+    """``Simulation.step()`` called on after :meth:`advance_frame`, past the end time of the frame being stepped towards,
+    takes free steps of the CFL size: the time advances and the fluid stays finite.
+
+    Broken on purpose: the old clamp to the frame end (dt = remaining, which is <= 0 there): dt was 0 from the first
+    step past the end (failed on dt > 0; in the 24k dam break PCISPH's positions went non-finite 10 steps on)."""
+    sim = Simulation(load_scene(SCENES / "quick.toml"), device="cpu")
+    sim.advance_frame()
+    frame_end = (sim.frame_index + 1) * sim.scene.output.frame_dt
+    for _ in range(2000):
+        if sim.time >= frame_end:
+            break
+        sim.step()
+    assert sim.time == pytest.approx(frame_end, rel=1e-6)
+    for _ in range(12):
+        sim.step()
+        assert float(sim.state.dt.numpy()[0]) >= sim.scene.solver.min_dt
+    assert sim.time > frame_end + 12 * sim.scene.solver.min_dt
+    assert np.isfinite(sim.state.x.numpy()[: sim.state.count]).all()

@@ -325,6 +325,8 @@ class DFSPHSolver:
         self.grad_fluid = allocate_index(n, fluid.lists.max_count, fluid.layout, dev, wp.vec3)
         self.grad_boundary = allocate_index(n, boundary.lists.max_count, boundary.search.layout, dev, wp.vec3)
         self.grad_boundary_sum = z3()
+        fluid.resize_hooks.append(lambda c: setattr(self, "grad_fluid", allocate_index(n, c, fluid.layout, dev, wp.vec3)))
+        boundary.search.resize_hooks.append(lambda c: setattr(self, "grad_boundary", allocate_index(n, c, boundary.search.layout, dev, wp.vec3)))
         self.loops = {}
         self.last = (0, 0.0, 0.0)  # density solve: iterations, mean and peak residual
         self.last_divergence = (0, 0.0)
