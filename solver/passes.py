@@ -56,6 +56,7 @@ TIMED_LAUNCHES = 3
 MIN_SPLIT_SECONDS = 1.0e-3
 RANGE_ARG = "first"
 _TWIN = "_turbsph_range_twin"
+_MIN_PER_RANGE = "_turbsph_min_per_range"
 
 
 def cpu_count() -> int:
@@ -117,16 +118,20 @@ class _OffsetTid(ast.NodeTransformer):
         return self.generic_visit(node)
 
 
-def range_safe(kernel=None, *, per_range_atomics: bool = False):
+def range_safe(kernel=None, *, per_range_atomics: bool = False, min_per_range: int | None = None):
     """Mark a 1-D kernel as safe to launch in index ranges (see the module docstring); returns the kernel.
 
     Use as a decorator above the ``wp.kernel`` decorator (or call it on a kernel a factory makes). The twin is made here,
     in the kernel's own module, so the module compiles once with both. A kernel whose source mentions an
     atomic is refused unless ``per_range_atomics``: the caller then gives every range its own atomic
-    targets (:meth:`Launcher.ranges`, as the neighbour search does with its overflow flag).
+    targets (:meth:`Launcher.ranges`, as the neighbour search does with its overflow flag). ``min_per_range``: the
+    fewest indices a range of this kernel takes (default the launcher's, :data:`MIN_PER_RANGE`), for kernels whose every
+    index is a long walk (a few hundred instant kernels, each over ~1,000 particles).
     """
     if kernel is None:
-        return lambda k: range_safe(k, per_range_atomics=per_range_atomics)
+        return lambda k: range_safe(k, per_range_atomics=per_range_atomics, min_per_range=min_per_range)
+    if min_per_range is not None:
+        setattr(kernel, _MIN_PER_RANGE, int(min_per_range))
     if getattr(kernel, _TWIN, None) is not None:
         return kernel
     func = kernel.func
@@ -218,7 +223,7 @@ class Launcher:
         for a kernel not marked range-safe, while capturing a graph, and for a launch too small to gain."""
         if self.threads == 1 or range_twin(kernel) is None or not isinstance(dim, int) or self.device.is_capturing:
             return 1
-        n = max(1, min(self.max_ranges, dim // self.min_per_range))
+        n = max(1, min(self.max_ranges, dim // getattr(kernel, _MIN_PER_RANGE, self.min_per_range)))
         timed, cost = self._cost.get(range_twin(kernel), (0, 0.0))
         if n > 1 and timed >= TIMED_LAUNCHES and cost * dim < self.min_split_seconds:
             return 1

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from ..cell_grid import CellGrid, CellGridView, row_range, row_span
 from ..kernels import cubic_grad_w, cubic_w
 from ..model import SphParams
 from ..neighbors import image_active, image_count, image_offset
@@ -64,6 +65,62 @@ def kernel_average_sums(
                     wp.atomic_add(sum_rho, k, w * ri)
                     wp.atomic_add(sum_w, k, w)
                     wp.atomic_add(sum_offset, k, w * (q - centers[k]))
+
+
+@range_safe(min_per_range=16)
+@wp.kernel
+def kernel_average_gather(
+    grid: CellGridView,
+    centers: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    vel: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    p: SphParams,
+    use_images: int,
+    h_large: float,
+    rest_density: float,
+    u_large: wp.array(dtype=wp.vec3),
+    rho_large: wp.array(dtype=float),
+    offset: wp.array(dtype=wp.vec3),
+):
+    """The weighted averages of :func:`kernel_average_sums` and :func:`kernel_average_finish` in one pass, one thread per
+    kernel gathering the particles within h_L from the fluid's cell grid (``grid``, built at these positions): the same
+    pairs and sums in another order, no atomics, so it splits over the CPU's cores (the CPU's path; on CUDA ~1,000
+    threads of ~1,000-particle loops were the slow way, see the scatter)."""
+    k = wp.tid()
+    c = centers[k]
+    r2 = h_large * h_large
+    su = wp.vec3(0.0)
+    sr = float(0.0)
+    sw = float(0.0)
+    so = wp.vec3(0.0)
+    for s in range(image_count(use_images)):
+        if image_active(s, c, h_large, p):
+            q = c + image_offset(s, p)
+            span = row_span(grid, q, h_large)
+            for kz in range(span[2], span[3] + 1):
+                for ky in range(span[0], span[1] + 1):
+                    run = row_range(grid, q, r2, ky, kz)
+                    t = run[0]
+                    while t < run[1]:
+                        j = grid.ids[t]
+                        d = x[j] - q
+                        if wp.dot(d, d) < r2:
+                            w = cubic_w(wp.length(d), h_large)
+                            if w > 0.0:
+                                su += w * vel[j]
+                                sr += w * rho[j]
+                                sw += w
+                                so += w * d
+                        t += 1
+    if sw > 0.0:
+        u_large[k] = su / sw
+        rho_large[k] = sr / sw
+        offset[k] = so / sw
+    else:
+        u_large[k] = wp.vec3(0.0)
+        rho_large[k] = rest_density
+        offset[k] = wp.vec3(0.0)
 
 
 @range_safe
@@ -250,12 +307,72 @@ def kernels_to_particles(
         weight[i] = sc
 
 
+@range_safe
+@wp.kernel
+def kernels_to_particles_rows(
+    cells: CellGridView,
+    centers: wp.array(dtype=wp.vec3),
+    omega_k: wp.array(dtype=wp.vec3),
+    direction_k: wp.array(dtype=wp.vec3),
+    valid: wp.array(dtype=float),
+    x: wp.array(dtype=wp.vec3),
+    p: SphParams,
+    use_images: int,
+    h_large: float,
+    chi_k: wp.array(dtype=float),
+    with_weight: int,
+    omega: wp.array(dtype=wp.vec3),
+    direction: wp.array(dtype=wp.vec3),
+    weight: wp.array(dtype=float),
+):
+    """:func:`kernels_to_particles` over a cell grid of the kernels (``cells``, rows cut to the sphere, as the fluid's
+    walks) instead of the hash grid: the same kernels within h_L in another order (the CPU's path)."""
+    i = wp.tid()
+    xi = x[i]
+    r2 = h_large * h_large
+    so = wp.vec3(0.0)
+    sn = wp.vec3(0.0)
+    sc = float(0.0)
+    sw = float(0.0)
+    for s in range(image_count(use_images)):
+        if image_active(s, xi, h_large, p):
+            q = xi + image_offset(s, p)
+            span = row_span(cells, q, h_large)
+            for kz in range(span[2], span[3] + 1):
+                for ky in range(span[0], span[1] + 1):
+                    run = row_range(cells, q, r2, ky, kz)
+                    t = run[0]
+                    while t < run[1]:
+                        k = cells.ids[t]
+                        d = q - centers[k]
+                        if wp.dot(d, d) < r2:  # most of a row's candidates lie outside: no root, no division for them
+                            w = valid[k] * cubic_w(wp.length(d), h_large)
+                            so += w * omega_k[k]
+                            sn += w * direction_k[k]
+                            if with_weight != 0:
+                                sc += w * chi_k[k]
+                            sw += w
+                        t += 1
+    if sw > 0.0:
+        omega[i] = so / sw
+        direction[i] = sn / sw
+        sc = sc / sw
+    else:
+        omega[i] = wp.vec3(0.0)
+        direction[i] = wp.vec3(0.0)
+    if with_weight != 0:
+        weight[i] = sc
+
+
 class InstantKernels:
     """Instant kernels of one run: generation (per frame) and the large-scale vorticity (per step)."""
 
     def __init__(self, *, params: SphParams, model, settings, capacity: int, periodic: bool, device, block_dim: int = 256,
-                 launch: Launcher | None = None, numerical_viscosity: float = 0.0, speed_bound: float = 0.0):
+                 launch: Launcher | None = None, numerical_viscosity: float = 0.0, speed_bound: float = 0.0, fluid_grid: CellGrid | None = None):
         self.params = params
+        on_cpu = not wp.get_device(device).is_cuda
+        # the CPU gathers the kernels' averages from the fluid's cell grid (kernel_average_gather); CUDA scatters
+        self.fluid_grid = fluid_grid if on_cpu else None
         self.device = device
         self.block_dim = block_dim  # CUDA threads per block of the per-particle launches
         # range launches on the CPU (solver/passes.py); the per-kernel launches keep Warp's default block size
@@ -275,6 +392,8 @@ class InstantKernels:
         )
         self.grid = wp.HashGrid(64, 64, 64, device=device)
         self.grid.reserve(self.capacity)
+        # the CPU also sorts the kernels into cells of h_L: the walk back to the particles by rows (kernels_to_particles_rows)
+        self.cells = CellGrid(lo, hi, self.radius, capacity=self.capacity, device=device) if on_cpu else None
         self.u = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
         self.rho = wp.zeros(self.capacity, dtype=float, device=device)
         self.volume = wp.zeros(self.capacity, dtype=float, device=device)
@@ -299,6 +418,8 @@ class InstantKernels:
             return
         centers = self.sampler.samples
         self.grid.build(centers[: self.count], self.radius)
+        if self.cells is not None:
+            self.cells.build(centers[: self.count])
         self.launch(kernel_volumes, self.count, [self.grid.id, centers, self.params, self.use_images, self.radius, self.volume], block_dim=256)
 
     def compute(self, x, vel, rho, n: int, omega_out, direction_out, weight_out=None) -> None:
@@ -313,19 +434,23 @@ class InstantKernels:
         c = self.sampler.samples
         k = self.count
         p, im, r = self.params, self.use_images, self.radius
-        self.sum_u.zero_()
-        self.sum_rho.zero_()
-        self.sum_w.zero_()
-        self.sum_offset.zero_()
-        wp.launch(kernel_average_sums, dim=n, inputs=[self.grid.id, c, x, vel, rho, p, im, r, self.sum_u, self.sum_rho, self.sum_w, self.sum_offset],
-                  device=self.device, block_dim=self.block_dim)
         launch = self.launch
-        launch(kernel_average_finish, k, [self.sum_u, self.sum_rho, self.sum_w, self.sum_offset, p.rest_density, self.u, self.rho, self.offset], block_dim=256)
+        if self.fluid_grid is not None:
+            launch(kernel_average_gather, k, [self.fluid_grid.view, c, x, vel, rho, p, im, r, p.rest_density, self.u, self.rho, self.offset])
+        else:
+            self.sum_u.zero_()
+            self.sum_rho.zero_()
+            self.sum_w.zero_()
+            self.sum_offset.zero_()
+            wp.launch(kernel_average_sums, dim=n, inputs=[self.grid.id, c, x, vel, rho, p, im, r, self.sum_u, self.sum_rho, self.sum_w, self.sum_offset],
+                      device=self.device, block_dim=self.block_dim)
+            launch(kernel_average_finish, k, [self.sum_u, self.sum_rho, self.sum_w, self.sum_offset, p.rest_density, self.u, self.rho, self.offset], block_dim=256)
         launch(kernel_vorticity, k, [self.grid.id, c, self.u, self.rho, self.offset, self.volume, p, im, r, self.symmetric, self.numerical_viscosity, self.vorticity_floor,
                                      self.omega, self.valid, self.chi], block_dim=256)
         launch(kernel_direction, k, [self.grid.id, c, self.omega, self.valid, self.volume, p, im, r, self.direction], block_dim=256)
         with_weight = 0 if weight_out is None else 1
-        launch(kernels_to_particles, n, [self.grid.id, c, self.omega, self.direction, self.valid, x, p, im, r, self.chi, with_weight, omega_out, direction_out,
+        walk, where = (kernels_to_particles, self.grid.id) if self.cells is None else (kernels_to_particles_rows, self.cells.view)
+        launch(walk, n, [where, c, self.omega, self.direction, self.valid, x, p, im, r, self.chi, with_weight, omega_out, direction_out,
                                          weight_out if weight_out is not None else self.chi], block_dim=self.block_dim)
 
     def centers_numpy(self) -> np.ndarray:
@@ -344,3 +469,5 @@ class InstantKernels:
             vol[: self.count] = volume
             self.volume.assign(vol)
             self.grid.build(self.sampler.samples[: self.count], self.radius)
+            if self.cells is not None:
+                self.cells.build(self.sampler.samples[: self.count])

@@ -74,7 +74,7 @@ class TurbulenceMethod:
 
             self.kernels = InstantKernels(params=params, model=model, settings=cfg.large, capacity=cap, periodic=periodic, device=dev,
                                           block_dim=launch.block_dim, launch=launch, numerical_viscosity=cfg.numerical_viscosity,
-                                          speed_bound=self.speed_bound)
+                                          speed_bound=self.speed_bound, fluid_grid=fluid.grid)
             self.direction_large = wp.zeros(cap, dtype=wp.vec3, device=dev)
         self._scale_states = [self._scale_state(name) for name in SCALES]  # a scale that is off: an empty struct
         on = tuple(name in self.scales for name in SCALES)
