@@ -159,7 +159,8 @@ class LaunchProfile:
         """threaded (split into ranges), whole (range-safe, but too short to split: Launcher.min_split_seconds;
         on 1 thread every range-safe kernel counts as threaded), serial, or serial, range-safe candidate."""
         kernel = self.kernels[key]
-        if self.passes.range_twin(kernel) is not None and self.dims[key] >= 2 * self.passes.MIN_PER_RANGE:
+        fewest = getattr(kernel, self.passes._MIN_PER_RANGE, self.passes.MIN_PER_RANGE)  # range_safe(min_per_range=)
+        if self.passes.range_twin(kernel) is not None and self.dims[key] >= 2 * fewest:
             one_thread = os.environ.get(self.passes.THREADS_ENV) == "1"
             return "threaded" if one_thread or self.split[key] > 1 else "whole (range-safe, < 1 ms)"
         module = kernel.func.__module__.rsplit(".", 1)[-1]
