@@ -189,7 +189,7 @@ def choose_time_step(
     if ctl.viscosity > 0.0:
         h = wp.min(h, 0.05 * d * d / ctl.viscosity)
     remaining = float(frame_end[0] - sim_time[0])
-    if h < ctl.min_dt and remaining > ctl.min_dt:
+    if h < ctl.min_dt and (remaining > ctl.min_dt or remaining <= 0.0):  # past the frame end: a free step, checked too
         flags[FLAG_DT_COLLAPSE] = 1
     last_step[0] = 0
     if remaining <= 0.0:
@@ -269,6 +269,7 @@ def frame_loop_continue(
     flags: wp.array(dtype=wp.int32),
     fluid_overflow: wp.array(dtype=wp.int32),
     boundary_overflow: wp.array(dtype=wp.int32),
+    wall_overflow: wp.array(dtype=wp.int32),
     step_count: wp.array(dtype=wp.int64),
     frame_first_step: wp.array(dtype=wp.int64),
     max_steps: wp.int64,
@@ -284,7 +285,7 @@ def frame_loop_continue(
         go = 0
     if flags[FLAG_NONFINITE] != 0 or flags[FLAG_OUTSIDE] != 0 or flags[FLAG_DT_COLLAPSE] != 0:
         go = 0
-    if fluid_overflow[0] != 0 or boundary_overflow[0] != 0:
+    if fluid_overflow[0] != 0 or boundary_overflow[0] != 0 or wall_overflow[0] != 0:
         go = 0
     if step_count[0] - frame_first_step[0] >= max_steps:
         flags[FLAG_DT_COLLAPSE] = 1

@@ -256,8 +256,10 @@ class Boundary:
         return self.search.lists
 
     @property
-    def overflow(self):
-        return self.search.overflow
+    def overflow_flags(self) -> list:
+        """The overflow flags of this boundary's lists (fluid -> boundary; wall -> fluid where built): one per search, so a
+        fitted search that grows clears only its own (NeighborSearch.fit)."""
+        return [self.search.overflow] + ([self.wall_search.overflow] if self.wall_search is not None else [])
 
     def query(self, fluid_x, n: int, params, block_dim: int) -> None:
         """Fill the fluid -> boundary lists for the first ``n`` fluid particles (nothing without boundary particles), then
@@ -285,7 +287,6 @@ class Boundary:
         self.wall_search = NeighborSearch(capacity=self.count, max_neighbors=self.model.neighbor_capacity, radius=self.model.support,
                                           periodic=periodic, device=self.x.device, grid=fluid_search.grid, layout=fluid_search.layout)
         self.wall_search.lists.count.zero_()
-        self.wall_search.overflow = self.search.overflow  # one flag for both lists of this boundary
         self.listed = wp.zeros(self.count, dtype=wp.int32, device=self.x.device)
 
     def update_pressure(self, launch, fluid_x, rho, pressure, params, clamp_negative: bool) -> None:

@@ -48,7 +48,8 @@ class GraphRunner:
         self.reason = reason
         self.parts = {"step": step_passes, "first_half": step_passes[:first_half_count], "second_half": step_passes[first_half_count:]}
         self.build_grid = build_grid
-        self.overflow_flags = list(overflow_flags)
+        # frame_loop_continue reads three (fluid, fluid -> boundary, wall -> fluid): a missing one repeats the last
+        self.overflow_flags = (list(overflow_flags) + [overflow_flags[-1]] * 3)[:3]
         self.key = key
         self.max_steps_per_frame = int(max_steps_per_frame)
         self.read_totals = read_totals

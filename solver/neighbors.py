@@ -215,7 +215,8 @@ class NeighborSearch:
     capacity : int
         Largest number of query points (arrays are allocated once).
     max_neighbors : int
-        List capacity per query point; a fuller neighbourhood sets ``overflow``.
+        List capacity per query point (the most a fitted list may grow to, :meth:`fit`); a fuller neighbourhood sets
+        ``overflow`` (its own flag: a search never shares it).
     radius : float
         Search radius [m] (the kernel support H).
     periodic : bool
@@ -256,7 +257,7 @@ class NeighborSearch:
         self.rows = max(capacity, 1)
         self.max_neighbors = max_neighbors  # the most a list may hold: a fuller neighbourhood is an overflow
         self.fitting = False  # lists sized to their contents, grown on demand (:meth:`fit`)
-        self.resize_hooks: list[Callable[[int], None]] = []  # called with the new row capacity after a resize
+        self.resize_hooks: list[Callable[[int], None]] = []  # called with the new slots per row (max_count) after a resize
         self._last_query = None  # the arguments of the last query (a resize repeats it)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)
         self._no_mask = None  # the kernel's active array where a query has none (made at the first query)
@@ -289,7 +290,7 @@ class NeighborSearch:
         if not self.fitting:
             self._query(*self._last_query)
             return
-        earlier = int(self.overflow.numpy()[0])  # a flag another search sharing it raised: the run stops on it anyway
+        earlier = int(self.overflow.numpy()[0])  # raised before (past max_neighbors): the health check stops the run on it
         self._query(*self._last_query)
         need = int(self.overflow.numpy()[0])
         if need > 0 and earlier == 0 and self.lists.max_count < self.max_neighbors:
@@ -317,6 +318,8 @@ class NeighborSearch:
     def _resize(self, max_count: int) -> None:
         if max_count == self.lists.max_count:
             return
+        if wp.get_device(self.device).is_capturing:
+            raise RuntimeError("NeighborSearch: lists cannot be resized while a graph is captured (it holds their arrays)")
         self.lists.index = allocate_index(self.rows, max_count, self.layout, self.device)
         self.lists.max_count = max_count
         for hook in self.resize_hooks:

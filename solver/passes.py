@@ -125,13 +125,13 @@ def range_safe(kernel=None, *, per_range_atomics: bool = False, min_per_range: i
     in the kernel's own module, so the module compiles once with both. A kernel whose source mentions an
     atomic is refused unless ``per_range_atomics``: the caller then gives every range its own atomic
     targets (:meth:`Launcher.ranges`, as the neighbour search does with its overflow flag). ``min_per_range``: the
-    fewest indices a range of this kernel takes (default the launcher's, :data:`MIN_PER_RANGE`), for kernels whose every
-    index is a long walk (a few hundred instant kernels, each over ~1,000 particles).
+    fewest indices a range of this kernel takes, for kernels whose every index is a long walk (a few hundred instant
+    kernels, each over ~1,000 particles); it wins over the launcher's ``min_per_range`` (default :data:`MIN_PER_RANGE`).
     """
     if kernel is None:
         return lambda k: range_safe(k, per_range_atomics=per_range_atomics, min_per_range=min_per_range)
     if min_per_range is not None:
-        setattr(kernel, _MIN_PER_RANGE, int(min_per_range))
+        setattr(kernel, _MIN_PER_RANGE, max(1, int(min_per_range)))
     if getattr(kernel, _TWIN, None) is not None:
         return kernel
     func = kernel.func

@@ -142,7 +142,7 @@ class Simulation:
         self.method = self.pressure.name
         self.sound_speed = self.pressure.sound_speed
         self.control = self._step_control()
-        self.health = HealthCheck(s, model, scene.solver.cfl, scene.solver.min_dt, [self.fluid_nb.overflow, self.boundary.overflow])
+        self.health = HealthCheck(s, model, scene.solver.cfl, scene.solver.min_dt, [self.fluid_nb.overflow, *self.boundary.overflow_flags])
         self.frame_wall_net = 0  # particle-steps the wall net stopped in the steps to the current frame
         self.wall_net_warned = False
         self.sort_every = scene.solver.sort_every
@@ -193,7 +193,7 @@ class Simulation:
         return graphs.GraphRunner(
             state=self.state, launch=self.launch, top_level=level, step_passes=step_passes, first_half_count=self.first_half_count,
             build_grid=self._build_grid,
-            overflow_flags=[self.fluid_nb.overflow, self.boundary.overflow],
+            overflow_flags=[self.fluid_nb.overflow, *self.boundary.overflow_flags],
             key=lambda: (self.state.count, ik.count if ik is not None else 0),
             max_steps_per_frame=int(min(self.scene.output.frame_dt / self.scene.solver.min_dt + 16, 2**40)),
             read_totals=self.pressure.read_device_totals, reason=reason)
@@ -260,8 +260,7 @@ class Simulation:
     def _build_grid(self):
         """The fluid cell grid at the current positions (never inside a captured CUDA graph: solver/graph.py)."""
         s, n = self.state, self.state.count
-        if n:
-            self.fluid_nb.build_grid(s.x[:n])
+        self.fluid_nb.build_grid(s.x[:n])  # also with no particle: the walks that read the grid (the large scale's gather) then find none
 
     def _query_neighbors(self):
         s, n = self.state, self.state.count

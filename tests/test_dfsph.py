@@ -195,3 +195,28 @@ def test_fitted_lists_and_their_growth_leave_the_frames_bitwise_unchanged(monkey
     assert all(8 < s.lists.max_count < s.max_neighbors for s in searches)
     assert fitted.pressure.grad_fluid.shape[1] == fitted.fluid_nb.lists.max_count
     assert fitted.pressure.grad_boundary.shape[1] == fitted.boundary.search.lists.max_count
+
+
+@pytest.mark.skipif(DEVICE != "cpu", reason="fitted lists are the CPU host loop's")
+def test_a_fitted_list_past_its_ceiling_still_stops_the_run():
+    """Each list has its own overflow flag, so the growth of one (which clears its flag) cannot clear another's: here the
+    fluid -> boundary lists' ceiling is cut to 4 while the wall -> fluid lists (queried after them) and the fluid lists
+    grow from 8; the run stops with the clumping message on the fluid -> boundary lists' overflow.
+
+    Broken on purpose: the wall lists given the fluid -> boundary lists' flag (as before this test; failed on the
+    flags' identity), and that sharing with the growth's guard against an earlier raised flag removed (the wall lists'
+    growth cleared the flag: the run went on, failed)."""
+    from turbsph.solver.health import SimulationError
+
+    sim = Simulation(load_scene(SCENES / "dam_break.toml", [*DFSPH, "particles.spacing=0.04"]), device=DEVICE)
+    b = sim.boundary
+    flags = [sim.fluid_nb.overflow, *b.overflow_flags]
+    assert len(flags) == 3 and len({id(f) for f in flags}) == 3
+    b.search.max_neighbors = 4
+    b.search._resize(4)
+    b.wall_search._resize(8)
+    sim.fluid_nb._resize(8)
+    with pytest.raises(SimulationError, match="clumped beyond the neighbour-list capacity"):
+        sim.advance_frame()
+    assert int(b.search.overflow.numpy()[0]) > 4 and int(b.wall_search.overflow.numpy()[0]) == 0
+    assert sim.fluid_nb.lists.max_count > 8 and b.wall_search.lists.max_count > 8

@@ -268,8 +268,8 @@ def test_instant_kernels_large_scale_vorticity_of_a_shear_wave(form, min_corr):
 def test_the_cpu_paths_of_the_large_scale_equal_cudas(periodic):
     """The CPU's kernel averages (one thread per kernel over the fluid's cell grid) and its walk back to the particles
     (over a cell grid of the kernels) give what CUDA's scatter (one thread per particle with atomics) and hash-grid walk
-    give, to float rounding: u_L, rho_L, the centroid offsets and omega_L at the particles, in a dam break after its
-    impact and in a periodic shear wave (images across the faces).
+    give, to float rounding: u_L, rho_L, the centroid offsets and omega_L, N_L and chi at the particles, in a dam break after its
+    impact and in a periodic Taylor-Green cell (images across the faces).
 
     Broken on purpose: the gather's centroid term with the pair vector reversed (offset failed), the kernels' periodic
     images left out of the gather (the periodic case failed on u_L), the rows walk's weight without ``valid`` (omega
@@ -278,7 +278,9 @@ def test_the_cpu_paths_of_the_large_scale_equal_cudas(periodic):
 
     if periodic:
         sim = Simulation(_lattice_scene(["particles.spacing=0.025", "domain.hi=[1.0,1.0,0.25]", "fluid_blocks.0.hi=[1.0,1.0,0.25]"]), device="cpu")
-        _set_velocity(sim, lambda x: np.stack([np.sin(2 * np.pi * x[:, 1]), 0 * x[:, 0], np.cos(2 * np.pi * x[:, 0])], axis=1))
+        tau = 2 * np.pi  # a periodic Taylor-Green cell plus a shear across it: vortex cores (chi > 0) and images
+        _set_velocity(sim, lambda x: np.stack([np.sin(tau * x[:, 0]) * np.cos(tau * x[:, 1]), -np.cos(tau * x[:, 0]) * np.sin(tau * x[:, 1]),
+                                               0.3 * np.cos(tau * x[:, 0])], axis=1))
         sim._neighbors()
         sim._density()
         cfg = load_scene(SCENES / "quick.toml").turbulence.large
@@ -290,20 +292,26 @@ def test_the_cpu_paths_of_the_large_scale_equal_cudas(periodic):
     s, n = sim.state, sim.state.count
     kernels = {}
     for name, grid in (("gather", sim.fluid_nb.grid), ("scatter", None)):
-        ik = InstantKernels(params=sim.params, model=sim.model, settings=cfg, capacity=s.capacity, periodic=periodic, device="cpu", fluid_grid=grid)
+        turbulence = load_scene(SCENES / "dam_break.toml").turbulence  # its chi: the numerical viscosity and the speed bound
+        ik = InstantKernels(params=sim.params, model=sim.model, settings=cfg, capacity=s.capacity, periodic=periodic, device="cpu", fluid_grid=grid,
+                            numerical_viscosity=turbulence.numerical_viscosity, speed_bound=turbulence.epsilon)
         assert (ik.fluid_grid is not None) == (name == "gather") and ik.cells is not None
         if name == "scatter":
             ik.cells = None  # and the walk back to the particles on the hash grid: CUDA's path
         ik.regenerate(s.x, n, seed=5)
         omega = wp.zeros(s.capacity, dtype=wp.vec3, device="cpu")
         direction = wp.zeros(s.capacity, dtype=wp.vec3, device="cpu")
-        ik.compute(s.x, s.u, s.rho, n, omega, direction)
-        kernels[name] = (ik.u.numpy()[: ik.count], ik.rho.numpy()[: ik.count], ik.offset.numpy()[: ik.count], omega.numpy()[:n])
+        chi = wp.zeros(s.capacity, dtype=float, device="cpu")
+        ik.compute(s.x, s.u, s.rho, n, omega, direction, chi)
+        kernels[name] = (ik.u.numpy()[: ik.count], ik.rho.numpy()[: ik.count], ik.offset.numpy()[: ik.count], omega.numpy()[:n],
+                         direction.numpy()[:n], chi.numpy()[:n])
     assert len(kernels["gather"][0]) > 20
     speed = np.abs(kernels["scatter"][0]).max()
     assert speed > 0.1
-    for (a, b), name, scale in zip(zip(kernels["gather"], kernels["scatter"]), ("u", "rho", "offset", "omega"),
-                                   (speed, 1000.0, sim.model.spacing, np.abs(kernels["scatter"][3]).max())):
+    if periodic:  # the vortex cores' rotation dominance chi reached the particles (the dam break's large scale is all strain at 0.16 s)
+        assert np.abs(kernels["scatter"][5]).max() > 0.01
+    for (a, b), name, scale in zip(zip(kernels["gather"], kernels["scatter"]), ("u", "rho", "offset", "omega", "direction", "chi"),
+                                   (speed, 1000.0, sim.model.spacing, np.abs(kernels["scatter"][3]).max(), 1.0, 1.0)):
         assert np.abs(a - b).max() <= 1e-5 * scale, name
 
 
