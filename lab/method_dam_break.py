@@ -32,6 +32,7 @@ import warp as wp
 
 from turbsph.solver.scene import load_scene
 from turbsph.solver.simulation import Simulation
+from turbsph.solver.neighbors import slot_gradients
 from turbsph.solver.turbulence.vorticity import vorticity_walk
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,7 +55,7 @@ def resolved_enstrophy(sim) -> float:
     sim._neighbors()
     omega = wp.zeros(s.capacity, dtype=wp.vec3, device="cpu")
     wp.launch(vorticity_walk(False, True, False), dim=n,
-              inputs=[s.x, s.u, s.rho, sim.fluid_nb.lists, b.x, b.psi, b.velocity, b.lists, sim.params,
+              inputs=[s.x, s.u, s.rho, sim.fluid_nb.lists, b.x, b.psi, b.velocity, b.lists, slot_gradients(), sim.params,
                       None, None, None, omega, None, None, None, 0.0, 0.0], device="cpu")
     w = omega.numpy()[:n].astype(np.float64)
     return float(((w**2).sum(axis=1) * sim.model.mass / s.rho.numpy()[:n].astype(np.float64)).sum())

@@ -32,6 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 from turbsph.solver.scene import load_scene  # noqa: E402
 from turbsph.solver.simulation import Simulation  # noqa: E402
 from turbsph.solver.turbulence.ssv import ssv_filter_velocity, three_pass_filter  # noqa: E402
+from turbsph.solver.neighbors import slot_gradients  # noqa: E402
 from turbsph.solver.turbulence.vorticity import vorticity_walk  # noqa: E402
 
 SCENES = REPO / "sample_scenes"
@@ -105,7 +106,7 @@ def evaluate(sim, form: str) -> dict:
     filters(sim, 2 * sim.model.support, form, out)
     b = sim.boundary
     wp.launch(vorticity_walk(False, False, True), dim=n,
-              inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, b.x, b.psi, b.velocity, b.lists, sim.params,
+              inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, b.x, b.psi, b.velocity, b.lists, slot_gradients(), sim.params,
                       out["tau"], out["up"], None, None, out["w"], None, None, 0.0, 0.0], device="cpu")
     r = {k: out[k].numpy()[:n].astype(np.float64) for k in ("up", "tau", "w")}
     r["w_mag"] = np.linalg.norm(r["w"], axis=1)

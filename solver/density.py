@@ -144,13 +144,12 @@ def compute_density_and_gradients(
     rho: wp.array(dtype=float),
 ):
     """DFSPH's density pass: the summed density (``surface`` 0, as :func:`compute_density`) or the surface-carried one
-    (``surface`` 1, as :func:`compute_density_surface_carried`), bitwise, and in the same walk the step's V_j grad W_ij
-    (0 in the self slot), V_b grad W_ib = (psi_b / rho0) grad W_ib per neighbour slot and their wall sum, which every
-    DFSPH walk of the step reads (solver/pressure/dfsph.py): the positions hold still from here to the end of the
-    density solve."""
+    (``surface`` 1, as :func:`compute_density_surface_carried`), bitwise, and in the same walk the step's grad W_ij
+    (0 in the self slot) and grad W_ib per neighbour slot and the walls' sum of V_b grad W_ib = (psi_b / rho0) grad W_ib,
+    which every DFSPH walk of the step and the force and method walks read (solver/pressure/dfsph.py, solver/forces.py,
+    solver/turbulence/vorticity.py): the positions hold still from here to the drift."""
     i = wp.tid()
     xi = x[i]
-    vol = p.mass / p.rest_density
     total = float(0.0)
     first_moment = wp.vec3(0.0)
     k = int(0)
@@ -159,12 +158,11 @@ def compute_density_and_gradients(
         j = fluid.index[i, k]
         d = pair_vector(xi, x[j], p)
         total += p.mass * sph_w(wp.length(d), p.support, p.kernel)
-        g = wp.vec3(0.0)
+        gw = wp.vec3(0.0)
         if j != i:
             gw = sph_grad_w(d, p.support, p.kernel)
             first_moment += p.mass * gw
-            g = vol * gw
-        grad_fluid[i, k] = g
+        grad_fluid[i, k] = gw
         k += 1
     gb = wp.vec3(0.0)
     k = int(0)
@@ -175,9 +173,8 @@ def compute_density_and_gradients(
         total += bpsi[b] * sph_w(wp.length(d), p.support, p.kernel)
         gw = sph_grad_w(d, p.support, p.kernel)
         first_moment += bpsi[b] * gw
-        g = (bpsi[b] / p.rest_density) * gw
-        grad_boundary[i, k] = g
-        gb += g
+        grad_boundary[i, k] = gw
+        gb += (bpsi[b] / p.rest_density) * gw
         k += 1
     grad_boundary_sum[i] = gb
     used = total

@@ -29,7 +29,7 @@ import warp as wp
 
 from .kernels import sph_grad_w, sph_w
 from .model import SphParams
-from .neighbors import NeighborList, pair_vector
+from .neighbors import NeighborList, SlotGradients, pair_vector
 from .passes import range_safe
 
 TERM_PRESSURE = wp.constant(1)
@@ -50,8 +50,9 @@ def wall_viscosity_pair(uib: wp.vec3, rhoi: float, psi_b: float, d: wp.vec3, g: 
 
 
 @functools.lru_cache(maxsize=None)
-def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
-    """The force pass's kernel; ``wall_pressure``: the wall term carries p_b (``boundary.pressure = "adami"``), else Akinci's p_i alone."""
+def accelerations_kernel(wall_pressure: bool, cached: bool = False) -> wp.Kernel:
+    """The force pass's kernel; ``wall_pressure``: the wall term carries p_b (``boundary.pressure = "adami"``), else Akinci's
+    p_i alone; ``cached``: the pair gradients read from the step's :class:`SlotGradients` (DFSPH) instead of evaluated."""
 
     def compute_accelerations(
         x: wp.array(dtype=wp.vec3),
@@ -64,6 +65,7 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
         bpressure: wp.array(dtype=float),
         bvelocity: wp.array(dtype=wp.vec3),
         bnd: NeighborList,
+        gradients: SlotGradients,
         p: SphParams,
         terms: int,
         accel: wp.array(dtype=wp.vec3),
@@ -89,7 +91,11 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
             j = fluid.index[i, k]
             if j != i:
                 d = pair_vector(xi, x[j], p)
-                g = sph_grad_w(d, p.support, p.kernel)
+                g = wp.vec3(0.0)
+                if wp.static(cached):
+                    g = gradients.fluid[i, k]
+                else:
+                    g = sph_grad_w(d, p.support, p.kernel)
                 if include_pressure != 0:
                     rhoj = rho[j]
                     pj_term = pressure[j] / (rhoj * rhoj)
@@ -106,7 +112,11 @@ def accelerations_kernel(wall_pressure: bool) -> wp.Kernel:
         while k < k_end:
             b = bnd.index[i, k]
             d = pair_vector(xi, bx[b], p)
-            g = sph_grad_w(d, p.support, p.kernel)
+            g = wp.vec3(0.0)
+            if wp.static(cached):
+                g = gradients.boundary[i, k]
+            else:
+                g = sph_grad_w(d, p.support, p.kernel)
             if include_pressure != 0:
                 wall_term = pi_term  # Akinci: the fluid particle's own p_i
                 if wp.static(wall_pressure):

@@ -35,6 +35,24 @@ class NeighborList:
     max_count: wp.int32
 
 
+@wp.struct
+class SlotGradients:
+    """The step's grad W_ij per fluid-list slot and grad W_ib per boundary-list slot (0 in the self slot), where a solver
+    keeps them (DFSPH's density pass fills them; they hold from there to the drift): walks compiled with ``cached`` read
+    them instead of evaluating the kernel gradient again, bitwise the same. An empty instance where there are none."""
+
+    fluid: wp.array2d(dtype=wp.vec3)
+    boundary: wp.array2d(dtype=wp.vec3)
+
+
+def slot_gradients(cache=None) -> SlotGradients:
+    """A :class:`SlotGradients` of ``cache`` = (fluid slots, boundary slots, ...) (a solver's ``gradient_cache``), or empty."""
+    out = SlotGradients()
+    if cache is not None:
+        out.fluid, out.boundary = cache[0], cache[1]
+    return out
+
+
 LAYOUTS = ("particle-major", "slot-major")
 
 

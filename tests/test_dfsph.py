@@ -14,7 +14,7 @@ import pytest
 
 from devices import DEVICE
 from paths import SCENES
-from turbsph.solver.scene import load_scene
+from turbsph.solver.scene import CONVENTIONAL_OVERRIDES, load_scene
 from turbsph.solver.simulation import Simulation
 
 DFSPH = ["solver.method=dfsph"]
@@ -111,7 +111,7 @@ def test_graph_frames_equal_host_loop_frames(overrides):
 
 
 def test_the_cached_pair_gradients_and_alpha_are_their_definitions():
-    """The step's cached V_j grad W_ij (0 in the self slot), V_b grad W_ib and their wall sum, and alpha_i =
+    """The step's cached grad W_ij (0 in the self slot), grad W_ib and the walls' sum of V_b grad W_ib, and alpha_i =
     M / (sum_j |V_j grad W_ij|^2 + |sum_j V_j grad W_ij + sum_b V_b grad W_ib|^2), against numpy from the positions and
     the lists, at every particle of a dam break under way (walls, a free surface, a disordered arrangement). Broken on
     purpose: the walls' sum left out of alpha (failed: alpha 0.35x its definition at the first particle, on the floor,
@@ -139,8 +139,8 @@ def test_the_cached_pair_gradients_and_alpha_are_their_definitions():
         want_f[js == i] = 0.0
         want_b = (psi[bs] / m.rest_density)[:, None] * sph_grad_w_np(x[i] - bx[bs], m.support, m.kernel)
         scale = np.abs(want_f).max()
-        np.testing.assert_allclose(gf[i, : fc[i]], want_f, rtol=0, atol=1e-5 * scale)
-        np.testing.assert_allclose(gb[i, : bc[i]], want_b, rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose(vol * gf[i, : fc[i]], want_f, rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose((psi[bs] / m.rest_density)[:, None] * gb[i, : bc[i]], want_b, rtol=0, atol=1e-5 * scale)
         np.testing.assert_allclose(gs[i], want_b.sum(axis=0), rtol=0, atol=1e-5 * scale)
         total = want_f.sum(axis=0) + want_b.sum(axis=0)
         want_alpha = 1.0 / (((want_f**2).sum() + total @ total) * m.gradient_scale)
@@ -220,3 +220,33 @@ def test_a_fitted_list_past_its_ceiling_still_stops_the_run():
         sim.advance_frame()
     assert int(b.search.overflow.numpy()[0]) > 4 and int(b.wall_search.overflow.numpy()[0]) == 0
     assert sim.fluid_nb.lists.max_count > 8 and b.wall_search.lists.max_count > 8
+
+
+@pytest.mark.parametrize("variant", ["method", "conventional"])
+def test_the_walks_on_the_cached_gradients_give_the_frames_of_evaluated_ones(variant):
+    """DFSPH's force pass and the method's three walks read the per-slot gradients the density pass stored (SlotGradients)
+    instead of evaluating them: the frames (positions, velocity, pressure, every vorticity field) are bitwise those of the
+    same run with the walks evaluating the gradients.
+
+    Broken on purpose: the walls' slots read from the fluid cache in the force pass (the conventional case failed at
+    frame 1; with the method the force pass has gravity alone), and the evolution walk reading slot k + 1 (the method
+    case failed at frame 1)."""
+    from turbsph.solver.forces import accelerations_kernel
+
+    # the dam break's method (Hermite, three scales, viscosity on u_t in the method's walk), or conventional (viscosity
+    # and wall friction in the force pass)
+    overrides = [*DFSPH, "particles.spacing=0.04", *(CONVENTIONAL_OVERRIDES if variant == "conventional" else [])]
+    cached = Simulation(load_scene(SCENES / "dam_break.toml", overrides), device=DEVICE)
+    evaluated = Simulation(load_scene(SCENES / "dam_break.toml", overrides), device=DEVICE)
+    assert (cached.turbulence.gradient_source is not None) == (variant == "method")
+    if variant == "method":
+        evaluated.turbulence.gradient_source = None
+        evaluated.turbulence._make_walks(cached=False)
+    evaluated.pressure.forces_kernel = accelerations_kernel(evaluated.boundary.extrapolates_pressure, cached=False)
+    for _ in range(2):
+        cached.advance_frame()
+        evaluated.advance_frame()
+        a, b = cached.frame(), evaluated.frame()
+        np.testing.assert_array_equal(a.positions, b.positions)
+        for name in a.point_data:
+            np.testing.assert_array_equal(a.point_data[name], b.point_data[name], err_msg=name)

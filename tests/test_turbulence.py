@@ -38,6 +38,7 @@ def _set_velocity(sim, fn):
 
 def _walk(sim, omega_normal=None, tau=None, u_prime=None, omega_small=None):
     """The solver's fused neighbour walk (vorticity_walk) generated with only the curl and/or the SSV part on."""
+    from turbsph.solver.neighbors import slot_gradients
     from turbsph.solver.turbulence.vorticity import vorticity_walk
 
     ssv = tau is not None
@@ -45,7 +46,7 @@ def _walk(sim, omega_normal=None, tau=None, u_prime=None, omega_small=None):
     wp.launch(
         vorticity_walk(False, omega_normal is not None, ssv),
         dim=sim.state.count,
-        inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, b.x, b.psi, b.velocity, b.lists, sim.params,
+        inputs=[sim.state.x, sim.state.u, sim.state.rho, sim.fluid_nb.lists, b.x, b.psi, b.velocity, b.lists, slot_gradients(), sim.params,
                 tau, u_prime, None, omega_normal, omega_small, None, None, 0.0, 0.0],
         device=DEVICE,
     )

@@ -38,14 +38,17 @@ SPlisHSPlasH's 0.5 saves iterations, but in a tank 0.24 or 0.32 m wide the water
 amplitude and churns at 100-150 mm/s (docs/method.md).
 The pressure written to the frames is p = kappa rho^2 / rho0 of the density solve.
 
-The positions hold still from the density pass to the end of the density solve, so the density pass
-(solver/density.py ``compute_density_and_gradients``) stores V_j grad W_ij and V_b grad W_ib per neighbour slot (and the
-walls' sum) once per step in the same walk, and every later walk reads them (2 x 12 bytes per list slot; on this
-project's CPU the cache made the DFSPH step 1.35-1.50x faster, docs/performance.md).
+The positions hold still from the density pass to the drift, so the density pass (solver/density.py
+``compute_density_and_gradients``) stores grad W_ij and grad W_ib per neighbour slot (and the walls' sum of V_b grad W_ib)
+once per step in the same walk; every later DFSPH walk reads them times V_j = m / rho0 or V_b = psi_b / rho0 (V_j is
+divided in float32 as the device divides), and the force pass and the method's walks read them as they are
+(``SlotGradients``, solver/neighbors.py) instead of evaluating the kernel gradient again (2 x 12 bytes per list slot; on
+this project's CPU the cache made the DFSPH step 1.35-1.50x faster, the method's walks on it 6-9 %, docs/performance.md).
 """
 
 from __future__ import annotations
 
+import numpy as np
 import warp as wp
 
 from ..model import SphParams, list_capacity
@@ -60,14 +63,16 @@ JACOBI_RELAXATION = wp.constant(0.5)  # SPlisHSPlasH's relaxation of the Jacobi 
 
 @wp.struct
 class CachedPairs:
-    """A particle's neighbour lists and the step's V grad W in their slots (filled by the density pass), as every DFSPH
-    walk after it reads them."""
+    """A particle's neighbour lists and the step's grad W in their slots (filled by the density pass), as every DFSPH
+    walk after it reads them (times V_j = m / rho0, or V_b = psi_b / rho0: the products the density pass formed before)."""
 
     fluid: NeighborList
     bnd: NeighborList
-    grad_fluid: wp.array2d(dtype=wp.vec3)  # V_j grad W_ij per fluid slot (0 in the self slot)
-    grad_boundary: wp.array2d(dtype=wp.vec3)  # V_b grad W_ib per boundary slot
+    grad_fluid: wp.array2d(dtype=wp.vec3)  # grad W_ij per fluid slot (0 in the self slot)
+    grad_boundary: wp.array2d(dtype=wp.vec3)  # grad W_ib per boundary slot
     grad_boundary_sum: wp.array(dtype=wp.vec3)  # sum_b V_b grad W_ib
+    bpsi: wp.array(dtype=float)  # the boundary particles' psi_b (V_b = psi_b / rho0)
+    volume: float  # V_j = m / rho0
 
 
 @range_safe
@@ -84,7 +89,7 @@ def dfsph_factor(
     k = int(0)
     k_end = pairs.fluid.count[i]
     while k < k_end:
-        g = pairs.grad_fluid[i, k]
+        g = pairs.volume * pairs.grad_fluid[i, k]
         grad_sum += g
         sq_sum += wp.dot(g, g)
         k += 1
@@ -103,7 +108,7 @@ def density_rate(i: int, vi: wp.vec3, v: wp.array(dtype=wp.vec3), pairs: CachedP
     k = int(0)
     k_end = pairs.fluid.count[i]
     while k < k_end:
-        d += wp.dot(vi - v[pairs.fluid.index[i, k]], pairs.grad_fluid[i, k])
+        d += wp.dot(vi - v[pairs.fluid.index[i, k]], pairs.volume * pairs.grad_fluid[i, k])
         k += 1
     return d + wp.dot(vi, pairs.grad_boundary_sum[i])
 
@@ -186,14 +191,15 @@ def kappa_acceleration(
     k = int(0)
     k_end = pairs.fluid.count[i]
     while k < k_end:  # the self slot's cached gradient is 0
-        a -= (ki + kappa[pairs.fluid.index[i, k]]) * pairs.grad_fluid[i, k]
+        a -= (ki + kappa[pairs.fluid.index[i, k]]) * (pairs.volume * pairs.grad_fluid[i, k])
         k += 1
     a -= ki * pairs.grad_boundary_sum[i]
     if wall_pressure != 0:
         k = int(0)
         k_end = pairs.bnd.count[i]
         while k < k_end:
-            a -= (wall_scale * bpressure[pairs.bnd.index[i, k]]) * pairs.grad_boundary[i, k]
+            b = pairs.bnd.index[i, k]
+            a -= (wall_scale * bpressure[b]) * ((pairs.bpsi[b] / p.rest_density) * pairs.grad_boundary[i, k])
             k += 1
     accel[i] = p.gradient_scale * a
 
@@ -311,7 +317,7 @@ class DFSPHSolver:
         self.state, self.params, self.fluid, self.boundary = state, params, fluid, boundary
         self.reducer, self.launch, self.stats = reducer, launch, stats
         self.terms_nonpressure = (int(TERM_VISCOSITY) if viscosity_in_forces else 0) | int(TERM_GRAVITY)
-        self.forces_kernel = accelerations_kernel(boundary.extrapolates_pressure)  # for PCISPH's non-pressure pass below
+        self.forces_kernel = accelerations_kernel(boundary.extrapolates_pressure, cached=True)  # PCISPH's non-pressure pass below, on the cache
         z1 = lambda: wp.zeros(n, dtype=float, device=dev)  # noqa: E731
         z3 = lambda: wp.zeros(n, dtype=wp.vec3, device=dev)  # noqa: E731
         self.factor, self.kappa, self.source, self.residual = z1(), z1(), z1(), z1()
@@ -382,12 +388,14 @@ class DFSPHSolver:
         pairs = CachedPairs()
         pairs.fluid, pairs.bnd = self.fluid.lists, self.boundary.lists
         pairs.grad_fluid, pairs.grad_boundary, pairs.grad_boundary_sum = self.grad_fluid, self.grad_boundary, self.grad_boundary_sum
+        pairs.bpsi = self.boundary.psi
+        pairs.volume = float(np.float32(self.params.mass) / np.float32(self.params.rest_density))  # as the device divides (the density pass's V_j, bitwise)
         return [pairs]
 
     @property
     def gradient_cache(self) -> tuple:
-        """(V_j grad W_ij per fluid slot, V_b grad W_ib per boundary slot, their wall sum): the density pass fills them
-        (solver/density.py ``compute_density_and_gradients``; Simulation._density)."""
+        """(grad W_ij per fluid slot, grad W_ib per boundary slot, the walls' sum of V_b grad W_ib): the density pass fills
+        them (solver/density.py ``compute_density_and_gradients``; Simulation._density); valid from there to the drift."""
         return self.grad_fluid, self.grad_boundary, self.grad_boundary_sum
 
     def compute_factor(self) -> None:

@@ -13,7 +13,7 @@ import warp as wp
 
 from ..density import density_at
 from ..model import SphParams
-from ..neighbors import NeighborList
+from ..neighbors import NeighborList, slot_gradients
 from ..passes import range_safe
 
 
@@ -196,7 +196,8 @@ class PCISPHSolver:
         if self.viscosity_in_forces:
             b.update_velocity(self.launch, s.x, s.u, self.params)
         self.launch(self.forces_kernel, s.count,
-                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.velocity, b.lists, self.params, self.terms_nonpressure, self.accel_np])
+                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.velocity, b.lists,
+                     slot_gradients(getattr(self, "gradient_cache", None)), self.params, self.terms_nonpressure, self.accel_np])
         if self.external is not None:
             self.launch(add_external_force, s.count, [self.accel_np, self.external])
         self.reducer.max_length(self.accel_np, s.count, s.max_accel)

@@ -4,6 +4,7 @@ diffusion (default; Fourtakas et al. 2019) or on the density summation."""
 import numpy as np
 import warp as wp
 
+from ..neighbors import slot_gradients
 from ..passes import range_safe
 
 
@@ -155,7 +156,7 @@ class WCSPHSolver:
         if self.viscosity_in_forces:
             b.update_velocity(self.launch, s.x, s.u, self.params)
         self.launch(self.forces_kernel, s.count,
-                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.velocity, b.lists, self.params, self.terms, s.accel])
+                    [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.velocity, b.lists, slot_gradients(), self.params, self.terms, s.accel])
         if self.external is not None:
             self.launch(add_external_force, s.count, [s.accel, self.external])
         self.reducer.max_length(s.accel, s.count, s.max_accel)

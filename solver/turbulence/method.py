@@ -19,6 +19,7 @@ from typing import Callable
 
 import warp as wp
 
+from ..neighbors import slot_gradients
 from .hermite import velocity_at_t
 from .evolution import ScaleState
 from .ssv import ssv_filter_velocity, three_pass_filter
@@ -58,6 +59,7 @@ class TurbulenceMethod:
         self.hermite_viscosity = cfg.hermite and model.viscosity > 0
         self.active = cfg.hermite or bool(self.scales)
         self.kernels = None
+        self.gradient_source = None  # () -> the step's per-slot gradients where the solver keeps them (read_slot_gradients)
         self.external_before_solve = self.active and cfg.external_force == "before_solve"
         if not self.active:
             return
@@ -77,10 +79,23 @@ class TurbulenceMethod:
                                           speed_bound=self.speed_bound, fluid_grid=fluid.grid)
             self.direction_large = wp.zeros(cap, dtype=wp.vec3, device=dev)
         self._scale_states = [self._scale_state(name) for name in SCALES]  # a scale that is off: an empty struct
+        self._make_walks(cached=False)
+
+    def _make_walks(self, cached: bool) -> None:
         on = tuple(name in self.scales for name in SCALES)
-        self._walk_kernel = vorticity_walk(self.hermite_viscosity, "normal" in self.scales, "small" in self.scales, self.cores)
-        self._evolve_kernel = evolve_walk(*on, model.viscosity > 0.0)
-        self._confine_kernel = confine_walk(*on, self.cores)
+        self._walk_kernel = vorticity_walk(self.hermite_viscosity, "normal" in self.scales, "small" in self.scales, self.cores, cached)
+        self._evolve_kernel = evolve_walk(*on, self.model.viscosity > 0.0, cached)
+        self._confine_kernel = confine_walk(*on, self.cores, cached)
+
+    def read_slot_gradients(self, source: Callable[[], tuple]) -> None:
+        """Walk on the pair gradients ``source()`` returns (a solver's ``gradient_cache``: DFSPH's density pass fills it each
+        step, and the positions hold still until the drift) instead of evaluating them: the same bits, fewer operations."""
+        if self.active:
+            self.gradient_source = source
+            self._make_walks(cached=True)
+
+    def _gradients(self):
+        return slot_gradients(self.gradient_source() if self.gradient_source is not None else None)
 
     @staticmethod
     def bytes_per_particle(cfg) -> int:
@@ -165,7 +180,7 @@ class TurbulenceMethod:
         self.launch(
             self._walk_kernel,
             s.count,
-            [s.x, s.u, s.rho, self.fluid.lists, b.x, b.psi, b.velocity, b.lists, self.params,
+            [s.x, s.u, s.rho, self.fluid.lists, b.x, b.psi, b.velocity, b.lists, self._gradients(), self.params,
              self.tau if ssv else None, self.u_prime if ssv else None, self.accel_ext,
              normal.computed if normal else None, self.scales["small"].computed if ssv else None,
              normal.weight if normal else None, self.scales["small"].weight if ssv else None, float(self.cfg.numerical_viscosity),
@@ -174,12 +189,12 @@ class TurbulenceMethod:
 
     def _evolve(self):
         s = self.state
-        self.launch(self._evolve_kernel, s.count, [s.x, s.rho, self.fluid.lists, self.params, s.dt, *self._scale_states])
+        self.launch(self._evolve_kernel, s.count, [s.x, s.rho, self.fluid.lists, self._gradients(), self.params, s.dt, *self._scale_states])
 
     def _confine(self):
         s = self.state
         direction = self.direction_large if "large" in self.scales else None
-        self.launch(self._confine_kernel, s.count, [s.x, s.rho, self.fluid.lists, self.params, direction, *self._scale_states, self.accel_ext])
+        self.launch(self._confine_kernel, s.count, [s.x, s.rho, self.fluid.lists, self._gradients(), self.params, direction, *self._scale_states, self.accel_ext])
 
     def _apply(self):
         s = self.state

@@ -23,7 +23,7 @@ import warp as wp
 from ..forces import viscosity_pair, wall_viscosity_pair
 from ..kernels import sph_grad_w
 from ..model import SphParams
-from ..neighbors import NeighborList, pair_vector
+from ..neighbors import NeighborList, SlotGradients, pair_vector
 from ..passes import range_safe
 from .confinement import MIN_GRADIENT, confinement_force, confinement_weight, eta_pair
 from .evolution import ScaleState, evolved, laplacian_weight
@@ -50,14 +50,15 @@ def apply_external_force(
 
 
 @functools.lru_cache(maxsize=None)
-def vorticity_walk(viscosity: bool, curl: bool, ssv: bool, cores: bool = False) -> wp.Kernel:
+def vorticity_walk(viscosity: bool, curl: bool, ssv: bool, cores: bool = False, cached: bool = False) -> wp.Kernel:
     """One walk of the fluid lists (and, for viscosity, the boundary lists) for the terms switched on.
 
     - ``viscosity``: forces.py's Laplacian on the Hermite u_t, fluid and wall terms: accel_ext = a^v;
     - ``curl``: omega_normal = curl(G L^-1) (Eq. 3 with the kernel-gradient correction, solver/turbulence/normal.py);
     - ``ssv``: div tau (Eq. 13) and omega_small = |div tau| curl u' (Eq. 11), tau and u' from the SSV filter;
     - ``cores``: each scale's confinement weight chi (solver/turbulence/confinement.py) from G L^-1 (normal) and
-      grad u' / M (small), with chi_U's floor ``vorticity_floor`` = epsilon / H (0: no bound).
+      grad u' / M (small), with chi_U's floor ``vorticity_floor`` = epsilon / H (0: no bound);
+    - ``cached``: the pair gradients from the step's SlotGradients (DFSPH's density pass) instead of evaluated (the same bits).
     """
 
     def walk(
@@ -69,6 +70,7 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool, cores: bool = False) 
         bpsi: wp.array(dtype=float),
         bvelocity: wp.array(dtype=wp.vec3),
         bnd: NeighborList,
+        gradients: SlotGradients,
         p: SphParams,
         tau: wp.array(dtype=wp.mat33),
         u_prime: wp.array(dtype=wp.vec3),
@@ -103,7 +105,11 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool, cores: bool = False) 
             j = fluid.index[i, k]
             if j != i:
                 d = pair_vector(xi, x[j], p)
-                g = sph_grad_w(d, p.support, p.kernel)
+                g = wp.vec3(0.0)
+                if wp.static(cached):
+                    g = gradients.fluid[i, k]
+                else:
+                    g = sph_grad_w(d, p.support, p.kernel)
                 if wp.static(viscosity):
                     if fluid_viscosity:
                         visc += viscosity_pair(ui, vel[j], rhoi, rho[j], d, g, eps, p)
@@ -125,7 +131,11 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool, cores: bool = False) 
                 while k < k_end:
                     b = bnd.index[i, k]
                     d = pair_vector(xi, bx[b], p)
-                    g = sph_grad_w(d, p.support, p.kernel)
+                    g = wp.vec3(0.0)
+                    if wp.static(cached):
+                        g = gradients.boundary[i, k]
+                    else:
+                        g = sph_grad_w(d, p.support, p.kernel)
                     visc += wall_viscosity_pair(ui - bvelocity[b], rhoi, bpsi[b], d, g, eps, p)
                     k += 1
             accel_ext[i] = visc
@@ -143,13 +153,15 @@ def vorticity_walk(viscosity: bool, curl: bool, ssv: bool, cores: bool = False) 
 
 
 @functools.lru_cache(maxsize=None)
-def evolve_walk(large: bool, normal: bool, small: bool, diffuse: bool) -> wp.Kernel:
-    """One explicit step of Eq. 12 for every carried scale, in one walk (``diffuse``: nu > 0, the Laplacian walk)."""
+def evolve_walk(large: bool, normal: bool, small: bool, diffuse: bool, cached: bool = False) -> wp.Kernel:
+    """One explicit step of Eq. 12 for every carried scale, in one walk (``diffuse``: nu > 0, the Laplacian walk; ``cached``:
+    the pair gradients from the step's SlotGradients)."""
 
     def walk(
         x: wp.array(dtype=wp.vec3),
         rho: wp.array(dtype=float),
         fluid: NeighborList,
+        gradients: SlotGradients,
         p: SphParams,
         dt: wp.array(dtype=float),
         large_scale: ScaleState,
@@ -179,7 +191,12 @@ def evolve_walk(large: bool, normal: bool, small: bool, diffuse: bool) -> wp.Ker
                 j = fluid.index[i, k]
                 if j != i:
                     d = pair_vector(xi, x[j], p)
-                    c = laplacian_weight(d, sph_grad_w(d, p.support, p.kernel), rho[j], p)
+                    g = wp.vec3(0.0)
+                    if wp.static(cached):
+                        g = gradients.fluid[i, k]
+                    else:
+                        g = sph_grad_w(d, p.support, p.kernel)
+                    c = laplacian_weight(d, g, rho[j], p)
                     if wp.static(large):
                         lap_l += c * (wl - large_scale.carried[j])
                     if wp.static(normal):
@@ -207,12 +224,12 @@ def scale_weight(sc: ScaleState, i: int, cores: bool) -> float:
 
 
 @functools.lru_cache(maxsize=None)
-def confine_walk(large: bool, normal: bool, small: bool, cores: bool = False) -> wp.Kernel:
+def confine_walk(large: bool, normal: bool, small: bool, cores: bool = False, cached: bool = False) -> wp.Kernel:
     """Eq. 6 for every scale, added in the order large, normal, small; commits carried <- carried_next.
 
     a_i += k epsilon (N_i x w_i), N_i = eta_i / |eta_i|; with ``cores`` times the scale's weight chi_i. The large scale's eta is interpolated from the
     instant kernels; the normal and small scales' from one walk, which reads only ``carried_next``, so
-    each particle commits its own ``carried``.
+    each particle commits its own ``carried``. ``cached``: the pair gradients from the step's SlotGradients.
     """
     walks = normal or small
 
@@ -220,6 +237,7 @@ def confine_walk(large: bool, normal: bool, small: bool, cores: bool = False) ->
         x: wp.array(dtype=wp.vec3),
         rho: wp.array(dtype=float),
         fluid: NeighborList,
+        gradients: SlotGradients,
         p: SphParams,
         direction_large: wp.array(dtype=wp.vec3),
         large_scale: ScaleState,
@@ -253,7 +271,11 @@ def confine_walk(large: bool, normal: bool, small: bool, cores: bool = False) ->
             while k < k_end:
                 j = fluid.index[i, k]
                 if j != i:
-                    g = sph_grad_w(pair_vector(xi, x[j], p), p.support, p.kernel)
+                    g = wp.vec3(0.0)
+                    if wp.static(cached):
+                        g = gradients.fluid[i, k]
+                    else:
+                        g = sph_grad_w(pair_vector(xi, x[j], p), p.support, p.kernel)
                     if wp.static(normal):
                         eta_n += eta_pair(p.mass / rho[j], wp.length(normal_scale.carried_next[j]), mn, g)
                     if wp.static(small):
