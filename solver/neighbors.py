@@ -322,8 +322,8 @@ class NeighborSearch:
         repeated into the larger lists before it returns, so no caller sees a truncated list), up to ``max_neighbors``.
 
         For the CPU's host loop: one thread walks one row, and rows the size of what they hold keep the walked arrays
-        (lists and per-slot caches) in cache; on the DFSPH dam break at 24k the step took 0.5x the time at
-        rows of 48 instead of 96 (docs/performance.md). Not for captured graphs (a resize moves the arrays they hold).
+        (lists and per-slot caches) in cache; on the DFSPH dam break at 24k the step took 0.61-0.67x the time of
+        96-slot rows (docs/performance.md, "Fitted neighbour lists"). Not for captured graphs (a resize moves the arrays they hold).
         The lists' contents are those of unfitted lists, so results are bitwise the same."""
         self.fitting = True
         queried = self._last_query is not None and n_query > 0
