@@ -260,6 +260,31 @@ def kernel_direction(
     direction[k] = eta
 
 
+@wp.func
+def shepard_store(
+    i: int,
+    so: wp.vec3,
+    sn: wp.vec3,
+    sc: float,
+    sw: float,
+    with_weight: int,
+    omega: wp.array(dtype=wp.vec3),
+    direction: wp.array(dtype=wp.vec3),
+    weight: wp.array(dtype=float),
+):
+    """Particle i's Shepard averages from the sums sum_k W_ik (omega_k, N_k, chi_k) and sum_k W_ik (zero where no kernel)."""
+    c = sc
+    if sw > 0.0:
+        omega[i] = so / sw
+        direction[i] = sn / sw
+        c = sc / sw
+    else:
+        omega[i] = wp.vec3(0.0)
+        direction[i] = wp.vec3(0.0)
+    if with_weight != 0:
+        weight[i] = c
+
+
 @range_safe
 @wp.kernel
 def kernels_to_particles(
@@ -296,15 +321,7 @@ def kernels_to_particles(
                 if with_weight != 0:
                     sc += w * chi_k[k]
                 sw += w
-    if sw > 0.0:
-        omega[i] = so / sw
-        direction[i] = sn / sw
-        sc = sc / sw
-    else:
-        omega[i] = wp.vec3(0.0)
-        direction[i] = wp.vec3(0.0)
-    if with_weight != 0:
-        weight[i] = sc
+    shepard_store(i, so, sn, sc, sw, with_weight, omega, direction, weight)
 
 
 @range_safe
@@ -353,15 +370,7 @@ def kernels_to_particles_rows(
                                 sc += w * chi_k[k]
                             sw += w
                         t += 1
-    if sw > 0.0:
-        omega[i] = so / sw
-        direction[i] = sn / sw
-        sc = sc / sw
-    else:
-        omega[i] = wp.vec3(0.0)
-        direction[i] = wp.vec3(0.0)
-    if with_weight != 0:
-        weight[i] = sc
+    shepard_store(i, so, sn, sc, sw, with_weight, omega, direction, weight)
 
 
 class InstantKernels:
