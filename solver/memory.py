@@ -15,12 +15,13 @@ from .turbulence.method import TurbulenceMethod
 SLACK_BYTES = 64 * 2**20  # the instant kernels' hash grid, Warp's own buffers
 
 
-def per_particle_bytes(scene, model) -> int:
+def per_particle_bytes(scene, model, cpu: bool = False) -> int:
     """Device bytes per particle slot, summed over the components that allocate per-slot arrays
-    (cell grids, boundary and instant kernels are counted separately by :func:`estimated_bytes`)."""
+    (cell grids, boundary and instant kernels are counted separately by :func:`estimated_bytes`); ``cpu``: of a run on
+    the CPU (PCISPH keeps its per-slot gradients there)."""
     per = State.BYTES_PER_PARTICLE
     per += 2 * (4 + model.neighbor_capacity * 4)  # fluid-fluid and fluid-boundary neighbour lists
-    per += solver_class(scene.solver.method).bytes_per_particle(scene)
+    per += solver_class(scene.solver.method).bytes_per_particle(scene, cpu)
     per += 12 if scene.solver.particle_shifting > 0 else 0
     per += TurbulenceMethod.bytes_per_particle(scene.turbulence)
     per += ParticleSources.bytes_per_particle(scene)
@@ -29,9 +30,10 @@ def per_particle_bytes(scene, model) -> int:
     return per
 
 
-def estimated_bytes(scene, model, capacity: int, boundary_count: int) -> int:
-    """Bytes a run of ``scene`` allocates for ``capacity`` particle slots and ``boundary_count`` boundary particles."""
-    per = per_particle_bytes(scene, model)
+def estimated_bytes(scene, model, capacity: int, boundary_count: int, cpu: bool = False) -> int:
+    """Bytes a run of ``scene`` allocates for ``capacity`` particle slots and ``boundary_count`` boundary particles (on the
+    CPU where ``cpu``)."""
+    per = per_particle_bytes(scene, model, cpu)
     cells = scene.solver.grid_cells_per_support
     grids = estimated_grid_bytes(scene.domain.lo, scene.domain.hi, model.support, capacity, cells)  # fluid
     pad = (0.5 + WALL_LAYERS) * model.spacing  # the wall layers lie outside the domain
@@ -53,7 +55,7 @@ def free_bytes(device):
 
 def check_memory(device, scene, model, capacity: int, boundary_count: int) -> None:
     """Refuse, before any allocation, a scene that cannot fit the device's free memory (one line)."""
-    need = estimated_bytes(scene, model, capacity, boundary_count)
+    need = estimated_bytes(scene, model, capacity, boundary_count, cpu=not device.is_cuda)
     free = free_bytes(device)
     if free is not None and need > 0.9 * free:
         raise SimulationError(

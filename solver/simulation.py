@@ -606,7 +606,7 @@ class Simulation:
 
     def estimated_device_bytes(self) -> int:
         """Device memory this run's arrays take (the pre-check's estimate, summed over the components)."""
-        return estimated_bytes(self.scene, self.model, self.capacity, self.boundary_count)
+        return estimated_bytes(self.scene, self.model, self.capacity, self.boundary_count, cpu=not self.device.is_cuda)
 
     def obstacle_meshes(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """(name, points, triangles) surfaces of the obstacles, for output beside the series."""

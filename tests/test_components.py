@@ -97,7 +97,7 @@ def test_memory_estimate_is_the_sum_of_what_the_components_allocate(scene_file, 
     sim = Simulation(scene, device="cpu")
     sim.sort_particles()
     actual = _per_particle_arrays(sim, sim.capacity)
-    assert actual == per_particle_bytes(sim.scene, sim.model) * sim.capacity
+    assert actual == per_particle_bytes(sim.scene, sim.model, cpu=True) * sim.capacity
     assert _per_particle_arrays(fitted, fitted.capacity) < actual
 
 

@@ -339,7 +339,7 @@ class DFSPHSolver:
         self.surface_offset = z1() if scene.surface_carried_density else None  # o_i of solver/density.py's surface-carried density
 
     @staticmethod
-    def bytes_per_particle(scene) -> int:
+    def bytes_per_particle(scene, cpu: bool = False) -> int:
         """factor, kappa, source, residual, two warm starts (and the surface offset, and the Chebyshev semi-iteration's
         iterate before); a_np, a_p, v*, the walls' sum; the cached V grad W of both lists' slots."""
         offset = 4 if scene.surface_carried_density else 0

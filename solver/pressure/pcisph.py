@@ -12,8 +12,8 @@ sum_i max(rho*_i - rho0, 0) / (n rho0) is below ``max_density_error``.
 import warp as wp
 
 from ..density import density_at
-from ..model import SphParams
-from ..neighbors import NeighborList, slot_gradients
+from ..model import SphParams, list_capacity
+from ..neighbors import NeighborList, allocate_index, slot_gradients
 from ..passes import range_safe
 
 
@@ -151,10 +151,33 @@ class PCISPHSolver:
         self.iteration = self.keep_iterating = self.totals = None
         self.last = (0, 0.0, 0.0)  # iterations, mean and peak compression of the last solve
         self.surface_offset = wp.zeros(n, dtype=float, device=dev) if scene.surface_carried_density else None
+        self.keeps_gradients = self.slot_gradients_kept(scene, cpu=not wp.get_device(dev).is_cuda)
+        if self.keeps_gradients:  # the density pass's grad W per slot, for the force pass and the method's walks
+            self.grad_fluid = allocate_index(n, fluid.lists.max_count, fluid.layout, dev, wp.vec3)
+            self.grad_boundary = allocate_index(n, boundary.lists.max_count, boundary.search.layout, dev, wp.vec3)
+            self.grad_boundary_sum = wp.zeros(n, dtype=wp.vec3, device=dev)
+            fluid.resize_hooks.append(lambda c: setattr(self, "grad_fluid", allocate_index(n, c, fluid.layout, dev, wp.vec3)))
+            boundary.search.resize_hooks.append(lambda c: setattr(self, "grad_boundary", allocate_index(n, c, boundary.search.layout, dev, wp.vec3)))
+            self.forces_kernel = accelerations_kernel(boundary.extrapolates_pressure, cached=True)
 
     @staticmethod
-    def bytes_per_particle(scene) -> int:
-        return 40 + (4 if scene.surface_carried_density else 0)  # x*, rho*, a_np, a_p; the surface offset
+    def slot_gradients_kept(scene, cpu: bool) -> bool:
+        """Whether the density pass keeps grad W per neighbour slot (as DFSPH's does) for the force pass and the method's
+        walks: on the CPU where the method's scales run (their three walks read it; 6-9 % of DFSPH's method step there,
+        docs/performance.md). Not on CUDA: at the full slot-major rows it would cost 2.3 kB a particle, and the gain is
+        unmeasured there. The pressure iterations cannot use it (they move the positions)."""
+        return cpu and bool(scene.turbulence.active_scales())
+
+    @property
+    def gradient_cache(self):
+        """(grad W_ij per fluid slot, grad W_ib per boundary slot, the walls' sum of V_b grad W_ib) where kept, else None."""
+        return (self.grad_fluid, self.grad_boundary, self.grad_boundary_sum) if self.keeps_gradients else None
+
+    @staticmethod
+    def bytes_per_particle(scene, cpu: bool = False) -> int:
+        """x*, rho*, a_np, a_p; the surface offset; where kept (``cpu``), the per-slot gradients and the walls' sum."""
+        kept = 12 + 2 * 12 * list_capacity(scene.particles.support_factor) if PCISPHSolver.slot_gradients_kept(scene, cpu) else 0
+        return 40 + (4 if scene.surface_carried_density else 0) + kept
 
     def carried_arrays(self) -> dict:
         """Per-particle state this solver carries between steps: the surface-carried density's offset where the scene

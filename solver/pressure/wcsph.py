@@ -83,7 +83,7 @@ class WCSPHSolver:
         self.spacing = model.spacing
 
     @staticmethod
-    def bytes_per_particle(scene) -> int:
+    def bytes_per_particle(scene, cpu: bool = False) -> int:
         return 4 if scene.solver.wcsph.density == "continuity" else 0  # the density rate
 
     @staticmethod
