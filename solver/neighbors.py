@@ -53,6 +53,30 @@ def slot_gradients(cache=None) -> SlotGradients:
     return out
 
 
+class SlotGradientCache:
+    """The arrays behind a :class:`SlotGradients`: grad W_ij per fluid-list slot, grad W_ib per boundary-list slot (in the
+    lists' shapes and layouts) and the walls' sum of V_b grad W_ib per particle; the two per-slot arrays are reallocated
+    when their lists are resized (the searches' resize hooks). The density pass fills them
+    (solver/density.py ``compute_density_and_gradients``)."""
+
+    def __init__(self, rows: int, fluid, boundary_search, device):
+        self.fluid = allocate_index(rows, fluid.lists.max_count, fluid.layout, device, wp.vec3)
+        self.boundary = allocate_index(rows, boundary_search.lists.max_count, boundary_search.layout, device, wp.vec3)
+        self.boundary_sum = wp.zeros(rows, dtype=wp.vec3, device=device)
+        fluid.resize_hooks.append(lambda c: setattr(self, "fluid", allocate_index(rows, c, fluid.layout, device, wp.vec3)))
+        boundary_search.resize_hooks.append(lambda c: setattr(self, "boundary", allocate_index(rows, c, boundary_search.layout, device, wp.vec3)))
+
+    @property
+    def arrays(self) -> tuple:
+        """(fluid slots, boundary slots, the walls' sum): a solver's ``gradient_cache``."""
+        return self.fluid, self.boundary, self.boundary_sum
+
+    @staticmethod
+    def bytes_per_particle(support_factor: float) -> int:
+        """The walls' sum and both lists' slots at their full capacity (the memory estimate's upper bound)."""
+        return 12 + 2 * 12 * list_capacity(support_factor)
+
+
 LAYOUTS = ("particle-major", "slot-major")
 
 

@@ -139,7 +139,7 @@ class Simulation:
             scene, model, state=s, params=self.params, fluid=self.fluid_nb, boundary=self.boundary, reducer=self.reducer,
             launch=self.launch, stats=self.stats, viscosity_in_forces=not self.turbulence.replaces_viscosity,
             external=self.turbulence.pending_external_force)
-        if getattr(self.pressure, "gradient_cache", None) is not None:  # DFSPH: the method's walks read its per-slot gradients
+        if getattr(self.pressure, "gradient_cache", None) is not None:  # DFSPH; PCISPH on the CPU with the method: the walks read them
             self.turbulence.read_slot_gradients(lambda: self.pressure.gradient_cache)
         self.method = self.pressure.name
         self.sound_speed = self.pressure.sound_speed

@@ -129,7 +129,7 @@ def test_the_cached_pair_gradients_and_alpha_are_their_definitions():
     x, bx, psi = sim.state.x.numpy()[:n], b.x.numpy(), b.psi.numpy()
     fc, fi = sim.fluid_nb.lists.count.numpy()[:n], sim.fluid_nb.lists.index.numpy()
     bc, bi = b.lists.count.numpy()[:n], b.lists.index.numpy()
-    gf, gb, gs = sim.pressure.grad_fluid.numpy(), sim.pressure.grad_boundary.numpy(), sim.pressure.grad_boundary_sum.numpy()
+    gf, gb, gs = (a.numpy() for a in sim.pressure.gradient_cache)
     alpha = sim.pressure.factor.numpy()[:n]
     vol = m.mass / m.rest_density
     near_wall = 0
@@ -193,8 +193,8 @@ def test_fitted_lists_and_their_growth_leave_the_frames_bitwise_unchanged(monkey
         for name in ("pressure", "density", "velocity"):
             np.testing.assert_array_equal(a.point_data[name], b.point_data[name])
     assert all(8 < s.lists.max_count < s.max_neighbors for s in searches)
-    assert fitted.pressure.grad_fluid.shape[1] == fitted.fluid_nb.lists.max_count
-    assert fitted.pressure.grad_boundary.shape[1] == fitted.boundary.search.lists.max_count
+    assert fitted.pressure.gradient_cache[0].shape[1] == fitted.fluid_nb.lists.max_count
+    assert fitted.pressure.gradient_cache[1].shape[1] == fitted.boundary.search.lists.max_count
 
 
 @pytest.mark.skipif(DEVICE != "cpu", reason="fitted lists are the CPU host loop's")

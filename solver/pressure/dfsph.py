@@ -51,8 +51,8 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ..model import SphParams, list_capacity
-from ..neighbors import NeighborList, allocate_index
+from ..model import SphParams
+from ..neighbors import NeighborList, SlotGradientCache
 from ..passes import range_safe
 from .pcisph import PCISPHSolver, add_arrays, pcisph_loop_continue, pcisph_loop_start
 
@@ -64,7 +64,7 @@ JACOBI_RELAXATION = wp.constant(0.5)  # SPlisHSPlasH's relaxation of the Jacobi 
 @wp.struct
 class CachedPairs:
     """A particle's neighbour lists and the step's grad W in their slots (filled by the density pass), as every DFSPH
-    walk after it reads them (times V_j = m / rho0, or V_b = psi_b / rho0: the products the density pass formed before)."""
+    walk after it reads them (times V_j = m / rho0, or V_b = psi_b / rho0)."""
 
     fluid: NeighborList
     bnd: NeighborList
@@ -327,12 +327,9 @@ class DFSPHSolver:
         self.stored_density, self.stored_divergence = z1(), z1()
         self.accel_np, self.accel_p, self.v_star = z3(), z3(), z3()
         self.error_stats = wp.zeros(2, dtype=float, device=dev)
-        # the step's V grad W per neighbour slot (filled by the density pass), in the lists' own shape and layout
-        self.grad_fluid = allocate_index(n, fluid.lists.max_count, fluid.layout, dev, wp.vec3)
-        self.grad_boundary = allocate_index(n, boundary.lists.max_count, boundary.search.layout, dev, wp.vec3)
-        self.grad_boundary_sum = z3()
-        fluid.resize_hooks.append(lambda c: setattr(self, "grad_fluid", allocate_index(n, c, fluid.layout, dev, wp.vec3)))
-        boundary.search.resize_hooks.append(lambda c: setattr(self, "grad_boundary", allocate_index(n, c, boundary.search.layout, dev, wp.vec3)))
+        # the step's grad W per neighbour slot (filled by the density pass), in the lists' own shape and layout
+        self.gradients = SlotGradientCache(n, fluid, boundary.search, dev)
+        self.volume = float(np.float32(params.mass) / np.float32(params.rest_density))  # V_j, divided as the device divides
         self.loops = {}
         self.last = (0, 0.0, 0.0)  # density solve: iterations, mean and peak residual
         self.last_divergence = (0, 0.0)
@@ -341,10 +338,10 @@ class DFSPHSolver:
     @staticmethod
     def bytes_per_particle(scene, cpu: bool = False) -> int:
         """factor, kappa, source, residual, two warm starts (and the surface offset, and the Chebyshev semi-iteration's
-        iterate before); a_np, a_p, v*, the walls' sum; the cached V grad W of both lists' slots."""
+        iterate before); a_np, a_p, v*; the cached grad W of both lists' slots and the walls' sum."""
         offset = 4 if scene.surface_carried_density else 0
         before = 4 if scene.solver.dfsph.chebyshev > 0.0 else 0
-        return 6 * 4 + offset + before + 4 * 12 + 2 * 12 * list_capacity(scene.particles.support_factor)  # Model.neighbor_capacity, from the scene
+        return 6 * 4 + offset + before + 3 * 12 + SlotGradientCache.bytes_per_particle(scene.particles.support_factor)
 
     def carried_arrays(self) -> dict:
         """The warm starts (kappa dt^2, kappa^v dt) and the surface-carried density's offset: carried between steps,
@@ -387,16 +384,16 @@ class DFSPHSolver:
         """The lists and the cached gradients as the walks read them (built per launch: the lists are the searches' own)."""
         pairs = CachedPairs()
         pairs.fluid, pairs.bnd = self.fluid.lists, self.boundary.lists
-        pairs.grad_fluid, pairs.grad_boundary, pairs.grad_boundary_sum = self.grad_fluid, self.grad_boundary, self.grad_boundary_sum
+        pairs.grad_fluid, pairs.grad_boundary, pairs.grad_boundary_sum = self.gradients.arrays
         pairs.bpsi = self.boundary.psi
-        pairs.volume = float(np.float32(self.params.mass) / np.float32(self.params.rest_density))  # as the device divides (the density pass's V_j, bitwise)
+        pairs.volume = self.volume
         return [pairs]
 
     @property
     def gradient_cache(self) -> tuple:
         """(grad W_ij per fluid slot, grad W_ib per boundary slot, the walls' sum of V_b grad W_ib): the density pass fills
         them (solver/density.py ``compute_density_and_gradients``; Simulation._density); valid from there to the drift."""
-        return self.grad_fluid, self.grad_boundary, self.grad_boundary_sum
+        return self.gradients.arrays
 
     def compute_factor(self) -> None:
         """alpha from the step's cached V grad W (the density pass, at these positions, filled the cache)."""

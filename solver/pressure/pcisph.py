@@ -12,8 +12,8 @@ sum_i max(rho*_i - rho0, 0) / (n rho0) is below ``max_density_error``.
 import warp as wp
 
 from ..density import density_at
-from ..model import SphParams, list_capacity
-from ..neighbors import NeighborList, allocate_index, slot_gradients
+from ..model import SphParams
+from ..neighbors import NeighborList, SlotGradientCache, slot_gradients
 from ..passes import range_safe
 
 
@@ -151,13 +151,9 @@ class PCISPHSolver:
         self.iteration = self.keep_iterating = self.totals = None
         self.last = (0, 0.0, 0.0)  # iterations, mean and peak compression of the last solve
         self.surface_offset = wp.zeros(n, dtype=float, device=dev) if scene.surface_carried_density else None
-        self.keeps_gradients = self.slot_gradients_kept(scene, cpu=not wp.get_device(dev).is_cuda)
-        if self.keeps_gradients:  # the density pass's grad W per slot, for the force pass and the method's walks
-            self.grad_fluid = allocate_index(n, fluid.lists.max_count, fluid.layout, dev, wp.vec3)
-            self.grad_boundary = allocate_index(n, boundary.lists.max_count, boundary.search.layout, dev, wp.vec3)
-            self.grad_boundary_sum = wp.zeros(n, dtype=wp.vec3, device=dev)
-            fluid.resize_hooks.append(lambda c: setattr(self, "grad_fluid", allocate_index(n, c, fluid.layout, dev, wp.vec3)))
-            boundary.search.resize_hooks.append(lambda c: setattr(self, "grad_boundary", allocate_index(n, c, boundary.search.layout, dev, wp.vec3)))
+        self.gradients = None  # the density pass's grad W per slot, for the force pass and the method's walks, where kept
+        if self.slot_gradients_kept(scene, cpu=not wp.get_device(dev).is_cuda):
+            self.gradients = SlotGradientCache(n, fluid, boundary.search, dev)
             self.forces_kernel = accelerations_kernel(boundary.extrapolates_pressure, cached=True)
 
     @staticmethod
@@ -171,12 +167,12 @@ class PCISPHSolver:
     @property
     def gradient_cache(self):
         """(grad W_ij per fluid slot, grad W_ib per boundary slot, the walls' sum of V_b grad W_ib) where kept, else None."""
-        return (self.grad_fluid, self.grad_boundary, self.grad_boundary_sum) if self.keeps_gradients else None
+        return self.gradients.arrays if self.gradients is not None else None
 
     @staticmethod
     def bytes_per_particle(scene, cpu: bool = False) -> int:
         """x*, rho*, a_np, a_p; the surface offset; where kept (``cpu``), the per-slot gradients and the walls' sum."""
-        kept = 12 + 2 * 12 * list_capacity(scene.particles.support_factor) if PCISPHSolver.slot_gradients_kept(scene, cpu) else 0
+        kept = SlotGradientCache.bytes_per_particle(scene.particles.support_factor) if PCISPHSolver.slot_gradients_kept(scene, cpu) else 0
         return 40 + (4 if scene.surface_carried_density else 0) + kept
 
     def carried_arrays(self) -> dict:
@@ -220,7 +216,7 @@ class PCISPHSolver:
             b.update_velocity(self.launch, s.x, s.u, self.params)
         self.launch(self.forces_kernel, s.count,
                     [s.x, s.u, s.rho, s.pressure, self.fluid.lists, b.x, b.psi, b.pressure, b.velocity, b.lists,
-                     slot_gradients(getattr(self, "gradient_cache", None)), self.params, self.terms_nonpressure, self.accel_np])
+                     slot_gradients(self.gradient_cache), self.params, self.terms_nonpressure, self.accel_np])
         if self.external is not None:
             self.launch(add_external_force, s.count, [self.accel_np, self.external])
         self.reducer.max_length(self.accel_np, s.count, s.max_accel)
